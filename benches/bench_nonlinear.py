@@ -1,7 +1,8 @@
 """Benchmarks of the nonlinear time integration (issue: Rust core). One table, every ratio measured in this run:
-Rust RK4 steps per second for m = 3, 5, 7, 10, 15 (composite CAS wing, paper indicial functions: 14m states);
-against a vectorised NumPy RK4 of the same system and against scipy.integrate.solve_ivp (RK45, DOP853) at
-matched accuracy; ensemble scaling on 1 and 2 cores. Asserts nothing.
+Rust RK4 steps per second for m = 3, 5, 7, 10, 15 (composite CAS wing, paper indicial functions, combined lag
+layout: 8m states); against a vectorised NumPy RK4 of the same system and against scipy.integrate.solve_ivp
+(RK45, DOP853) at matched accuracy over a range of accuracies; ensemble scaling on 1 and 2 cores. Asserts
+nothing. The kernels alone (no Python): cargo bench --bench kernels.
 
 Run: python benches/bench_nonlinear.py
 """
@@ -56,42 +57,60 @@ def main() -> None:
     print(f"composite-cas, model.indicial = paper, combined lag layout (8m states), M = {MACH}, dt = 2e-4 s; outputs every 100 steps\n")
     print(f"{'m':>3} {'states':>6} {'Rust steps/s':>13} {'NumPy steps/s':>14} {'Rust/NumPy':>10}")
     dt = 2e-4
-    for m in (3, 5, 7, 10, 15):
-        s = System.from_case(cases.load("composite-cas", {**CASE, "model.modes": m, "model.trial_functions": max(9, (m + 5) // 2)}), MACH)
+    runs = [(m, "combined") for m in (3, 5, 7, 10, 15)] + [(7, "paper")]
+    for m, layout in runs:
+        over = {**CASE, "model.lag_layout": layout, "model.modes": m, "model.trial_functions": max(9, (m + 5) // 2)}
+        s = System.from_case(cases.load("composite-cas", over), MACH)
         n = 100_000
         t_r = best(lambda: simulate(s, n * dt, dt, every=100))
         n_np = 4000
         x0 = np.zeros(s.n_states)
         x0[:m] = 1e-6
         t_n = best(lambda: numpy_rk4(s, x0, dt, n_np), 2)
-        print(f"{m:3d} {s.n_states:6d} {n / t_r:13.0f} {n_np / t_n:14.0f} {(n / t_r) / (n_np / t_n):10.1f}")
+        label = f"{m:3d} {s.n_states:6d}" + ("" if layout == "combined" else " (paper layout)")
+        print(f"{label} {n / t_r:13.0f} {n_np / t_n:14.0f} {(n / t_r) / (n_np / t_n):10.1f}")
 
-    # matched accuracy against solve_ivp: error of the tip displacement at t_end against a fine RK4 reference
+    # Matched accuracy against solve_ivp (a work-precision table): the LCO-onset case of the nonlinear issue
+    # (M = 0.68 > M_cr = 0.668, so the response grows into the limit cycle), 2 s from a 1e-2 modal displacement.
+    # Error: the largest deviation of the tip flap displacement over 200 samples from a reference (RK4 at
+    # dt = 2.5e-5 s, checked against DOP853 at rtol 1e-12), relative to the reference's largest |v0|. For each
+    # RK4 step, solve_ivp is run at the loosest rtol (halving from 1e-1, atol = 1e-6 rtol) that is at least as
+    # accurate, and both are timed end to end through their public calls.
     s = System.from_case(cases.load("composite-cas", CASE), 0.68)
     m = s.n_modes
     x0 = np.zeros(s.n_states)
     x0[:m] = 1e-2
-    t_end = 1.0
-    ref = simulate(s, t_end, 2.5e-5, x0).final_state
+    t_end, n_samples = 2.0, 200
     c = s.output_matrix(("tip_v0",))[0]
-    scale = abs(c @ ref)
-    dt = 2e-4
-    rk4 = simulate(s, t_end, dt, x0)
-    err = abs(c @ rk4.final_state - c @ ref) / scale
-    t_rk4 = best(lambda: simulate(s, t_end, dt, x0, every=100))
-    print(f"\nmatched accuracy (m = 7, 1 s, tip v0 relative error of Rust RK4 dt = {dt:g}: {err:.1e})")
-    print(f"{'method':>10} {'rel. error':>11} {'time (s)':>9} {'Rust RK4 speed-up':>18}")
-    print(f"{'Rust RK4':>10} {err:11.1e} {t_rk4:9.4f} {1.0:18.1f}")
-    for method in ("RK45", "DOP853"):
-        tol = 1e-2
-        for _ in range(20):  # the loosest rtol (factor-3 steps) at which solve_ivp is at least as accurate
-            sol = solve_ivp(lambda t, x: s.rhs(x), (0, t_end), x0, method=method, rtol=tol, atol=tol * 1e-6)
-            e = abs(c @ sol.y[:, -1] - c @ ref) / scale
-            if e <= err:
-                break
-            tol /= 3
-        t_ivp = best(lambda: solve_ivp(lambda t, x: s.rhs(x), (0, t_end), x0, method=method, rtol=tol, atol=tol * 1e-6), 1)
-        print(f"{method:>10} {e:11.1e} {t_ivp:9.4f} {t_ivp / t_rk4:18.1f}")
+    t_samples = np.linspace(0.0, t_end, n_samples + 1)
+
+    def rk4_tip(dt):
+        every = int(round(t_end / n_samples / dt))
+        return simulate(s, t_end, dt, x0, every=every).dataset["tip_v0"].values
+
+    def ivp(method, rtol):
+        return solve_ivp(lambda t, x: s.rhs(x), (0, t_end), x0, method=method, rtol=rtol, atol=rtol * 1e-6, t_eval=t_samples)
+
+    ref = rk4_tip(2.5e-5)
+    scale = np.abs(ref).max()
+    check = np.abs(c @ ivp("DOP853", 1e-12).y - ref).max() / scale
+    print(f"\nmatched accuracy: m = 7, M = 0.68 (LCO onset), 2 s; reference RK4 dt = 2.5e-5 s (vs DOP853 rtol 1e-12: {check:.1e})")
+    print(f"{'RK4 dt':>8} {'error':>8} {'Rust RK4':>9} | {'RK45 rtol':>9} {'nfev':>6} {'time':>8} {'ratio':>6} | {'DOP853 rtol':>11} {'nfev':>6} {'time':>8} {'ratio':>6}")
+    for dt in (2e-3, 1e-3, 5e-4, 2e-4):
+        err = np.abs(rk4_tip(dt) - ref).max() / scale
+        t_rk4 = best(lambda: rk4_tip(dt), 5)
+        row = f"{dt:8.0e} {err:8.1e} {t_rk4 * 1e3:7.2f}ms"
+        for method in ("RK45", "DOP853"):
+            rtol = 1e-1
+            for _ in range(40):
+                sol = ivp(method, rtol)
+                if np.abs(c @ sol.y - ref).max() / scale <= err:
+                    break
+                rtol /= 2
+            t_ivp = best(lambda: ivp(method, rtol), 1)
+            width = 9 if method == "RK45" else 11
+            row += f" | {rtol:{width}.1e} {sol.nfev:6d} {t_ivp * 1e3:6.0f}ms {t_ivp / t_rk4:6.0f}"
+        print(row)
 
     print("\nensemble scaling (8 members, m = 7, 50 000 steps each)")
     systems = [System.from_case(cases.load("composite-cas", CASE), M) for M in np.linspace(0.6, 0.7, 8)]

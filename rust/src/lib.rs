@@ -16,7 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
-use matrix::RowSegments;
+use matrix::{RowSegments, StateMatrix};
 use nonlinear::PolyForce;
 use rk4::{integrate as rk4_integrate, Aeroelastic, Direction, EventSpec, Run, Settings, Stop};
 
@@ -77,7 +77,7 @@ fn member(
     };
     Ok(Member {
         rhs: Aeroelastic {
-            a: RowSegments::from_dense(a_s, n, n),
+            a: StateMatrix::from_dense(a_s, n),
             force,
         },
         x0: contiguous("x0", x0.as_slice())?.to_vec(),

@@ -100,17 +100,194 @@ impl RowSegments {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn matvec_avx2(&self, x: &[f64], out: &mut [f64]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            *o = self.row_dot(r, x, |a, b| unsafe { avx2::dot(a, b) });
+        }
+    }
+
+    fn matvec_portable(&self, x: &[f64], out: &mut [f64]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            *o = self.row_dot(r, x, dot);
+        }
+    }
+
+    /// Row `r` times `x`, with the dot-product kernel `dot_kernel` (inlined into the caller's instruction set).
+    #[inline(always)]
+    fn row_dot(&self, r: usize, x: &[f64], dot_kernel: impl Fn(&[f64], &[f64]) -> f64) -> f64 {
+        let mut acc = 0.0;
+        for &(c0, off, len) in &self.segments[self.row_ptr[r]..self.row_ptr[r + 1]] {
+            acc += dot_kernel(&self.values[off..off + len], &x[c0..c0 + len]);
+        }
+        acc
+    }
+}
+
+/// Rows per panel of [`StateMatrix`] (four AVX2 registers of accumulators).
+const PANEL: usize = 16;
+
+/// A square state matrix split the way the augmented aeroelastic system is built (docs/performance.md):
+///
+/// ```text
+///        h columns        n − h columns
+///     ┌──────────────┬───────────────────┐
+///  h  │   leading    │   upper (rows)    │   θ̇ = θ̇, θ̈ = … + aerodynamic lag states
+///     │   columns    ├───────────────────┤
+/// n−h │   (panels)   │   diagonal        │   lag states: decay + modal inputs
+///     └──────────────┴───────────────────┘
+/// ```
+///
+/// `h` is the smallest width for which every row below it has no off-diagonal entry right of it, found from
+/// the entries (2m for the paper's layouts, n − 1 for a general dense matrix). The leading columns are multiplied
+/// column by column into register-resident blocks of 16 rows (skipping columns that are zero in a block), the
+/// upper block row by row over its runs of non-zeros, the diagonal element-wise. Same product as a dense
+/// `A · x` up to the order of the additions.
+#[derive(Debug, Clone)]
+pub struct StateMatrix {
+    n: usize,
+    h: usize,
+    /// Per block of PANEL rows, the range of `panel_cols` it owns.
+    block_ptr: Vec<usize>,
+    /// Leading columns with a non-zero in the block.
+    panel_cols: Vec<usize>,
+    /// PANEL values per entry of `panel_cols` (rows past n padded with zeros).
+    panel_values: Vec<f64>,
+    /// Rows 0..h, columns h..n (column indices relative to h).
+    upper: RowSegments,
+    /// Diagonal of rows h..n.
+    diagonal: Vec<f64>,
+}
+
+impl StateMatrix {
+    /// Build from a row-major dense slice of `n × n` values.
+    pub fn from_dense(dense: &[f64], n: usize) -> Self {
+        assert_eq!(dense.len(), n * n, "dense length must be n * n");
+        // last off-diagonal non-zero column of each row, then the smallest valid split
+        let last_off: Vec<Option<usize>> = (0..n)
+            .map(|r| (0..n).rev().find(|&c| c != r && dense[r * n + c] != 0.0))
+            .collect();
+        let mut h = n;
+        let mut suffix_max: Option<usize> = None;
+        for r in (0..n).rev() {
+            suffix_max = suffix_max.max(last_off[r]);
+            // rows r..n all have their off-diagonal entries left of column r
+            if suffix_max.is_none_or(|c| c < r) {
+                h = r;
+            }
+        }
+        let mut block_ptr = vec![0];
+        let mut panel_cols = Vec::new();
+        let mut panel_values = Vec::new();
+        for r0 in (0..n).step_by(PANEL) {
+            let rows = r0..(r0 + PANEL).min(n);
+            for c in 0..h {
+                if rows.clone().any(|r| dense[r * n + c] != 0.0) {
+                    panel_cols.push(c);
+                    let mut v = [0.0; PANEL];
+                    for r in rows.clone() {
+                        v[r - r0] = dense[r * n + c];
+                    }
+                    panel_values.extend_from_slice(&v);
+                }
+            }
+            block_ptr.push(panel_cols.len());
+        }
+        let mut upper = Vec::with_capacity(h * (n - h));
+        for r in 0..h {
+            upper.extend_from_slice(&dense[r * n + h..(r + 1) * n]);
+        }
+        StateMatrix {
+            n,
+            h,
+            block_ptr,
+            panel_cols,
+            panel_values,
+            upper: RowSegments::from_dense(&upper, h, n - h),
+            diagonal: (h..n).map(|r| dense[r * n + r]).collect(),
+        }
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Width of the leading block (see the type's documentation).
+    pub fn leading_width(&self) -> usize {
+        self.h
+    }
+
+    /// `out = self · x`, with AVX2/FMA code when the CPU has it (detected at run time).
+    pub fn matvec(&self, x: &[f64], out: &mut [f64]) {
+        debug_assert_eq!(x.len(), self.n);
+        debug_assert_eq!(out.len(), self.n);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU supports the features the function is compiled for (checked above).
+                unsafe { self.matvec_avx2(x, out) };
+                return;
+            }
+        }
         self.matvec_portable(x, out);
     }
 
-    #[inline(always)]
-    fn matvec_portable(&self, x: &[f64], out: &mut [f64]) {
-        for (r, o) in out.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for &(c0, off, len) in &self.segments[self.row_ptr[r]..self.row_ptr[r + 1]] {
-                acc += dot4(&self.values[off..off + len], &x[c0..c0 + len]);
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn matvec_avx2(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        for (b, r0) in (0..n).step_by(PANEL).enumerate() {
+            let (k0, k1) = (self.block_ptr[b], self.block_ptr[b + 1]);
+            let acc = unsafe {
+                avx2::panel(
+                    &self.panel_cols[k0..k1],
+                    &self.panel_values[k0 * PANEL..k1 * PANEL],
+                    x,
+                )
+            };
+            // an element loop, not copy_from_slice: a library memcpy call per block costs more than the copy
+            for (o, a) in out[r0..].iter_mut().zip(acc) {
+                *o = a;
             }
-            *o = acc;
+        }
+        let h = self.h;
+        for (r, o) in out[..h].iter_mut().enumerate() {
+            *o += self
+                .upper
+                .row_dot(r, &x[h..], |a, b| unsafe { avx2::dot(a, b) });
+        }
+        self.add_diagonal(x, out);
+    }
+
+    fn matvec_portable(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        for (b, r0) in (0..n).step_by(PANEL).enumerate() {
+            let (k0, k1) = (self.block_ptr[b], self.block_ptr[b + 1]);
+            let mut acc = [0.0; PANEL];
+            let values = self.panel_values[k0 * PANEL..k1 * PANEL].chunks_exact(PANEL);
+            for (&c, v) in self.panel_cols[k0..k1].iter().zip(values) {
+                let xc = x[c];
+                for (a, vi) in acc.iter_mut().zip(v) {
+                    *a += vi * xc;
+                }
+            }
+            // an element loop, not copy_from_slice: a library memcpy call per block costs more than the copy
+            for (o, a) in out[r0..].iter_mut().zip(acc) {
+                *o = a;
+            }
+        }
+        let h = self.h;
+        for (r, o) in out[..h].iter_mut().enumerate() {
+            *o += self.upper.row_dot(r, &x[h..], dot);
+        }
+        self.add_diagonal(x, out);
+    }
+
+    #[inline(always)]
+    fn add_diagonal(&self, x: &[f64], out: &mut [f64]) {
+        let h = self.h;
+        for ((o, d), xi) in out[h..].iter_mut().zip(&self.diagonal).zip(&x[h..]) {
+            *o += d * xi;
         }
     }
 }
@@ -118,7 +295,7 @@ impl RowSegments {
 /// Dot product with four independent accumulators (lets the compiler keep the lanes busy without reassociating
 /// a single sum).
 #[inline(always)]
-pub(crate) fn dot4(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n4 = a.len() / 4 * 4;
     let (mut s0, mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0, 0.0);
     for (ca, cb) in a[..n4].chunks_exact(4).zip(b[..n4].chunks_exact(4)) {
@@ -132,6 +309,82 @@ pub(crate) fn dot4(a: &[f64], b: &[f64]) -> f64 {
         tail += x * y;
     }
     (s0 + s1) + (s2 + s3) + tail
+}
+
+/// AVX2/FMA kernels (x86_64), called only after the CPU features were detected at run time.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2 {
+    use super::PANEL;
+    use std::arch::x86_64::*;
+
+    /// Dot product of the common length of `a` and `b`: two 4-lane fused accumulators, then the tail.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn dot(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mut s0 = _mm256_setzero_pd();
+        let mut s1 = _mm256_setzero_pd();
+        let mut k = 0;
+        // SAFETY (all loads): k + 8 <= n, k + 4 <= n keep every lane inside both slices
+        while k + 8 <= n {
+            s0 = _mm256_fmadd_pd(_mm256_loadu_pd(pa.add(k)), _mm256_loadu_pd(pb.add(k)), s0);
+            s1 = _mm256_fmadd_pd(
+                _mm256_loadu_pd(pa.add(k + 4)),
+                _mm256_loadu_pd(pb.add(k + 4)),
+                s1,
+            );
+            k += 8;
+        }
+        if k + 4 <= n {
+            s0 = _mm256_fmadd_pd(_mm256_loadu_pd(pa.add(k)), _mm256_loadu_pd(pb.add(k)), s0);
+            k += 4;
+        }
+        let s = _mm256_add_pd(s0, s1);
+        let pair = _mm_add_pd(_mm256_castpd256_pd128(s), _mm256_extractf128_pd(s, 1));
+        let mut total = _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)));
+        for (x, y) in a[k..n].iter().zip(&b[k..n]) {
+            total = x.mul_add(*y, total);
+        }
+        total
+    }
+
+    /// Σ over the panel's columns of `values` (PANEL per column) times `x[column]`: four 4-lane accumulators.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA; `values` holds PANEL entries per entry of `cols`.
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn panel(cols: &[usize], values: &[f64], x: &[f64]) -> [f64; PANEL] {
+        debug_assert_eq!(values.len(), cols.len() * PANEL);
+        // even and odd columns in separate accumulators: half the chain of dependent additions
+        let mut even = [_mm256_setzero_pd(); PANEL / 4];
+        let mut odd = [_mm256_setzero_pd(); PANEL / 4];
+        let pairs = cols.chunks_exact(2).zip(values.chunks_exact(2 * PANEL));
+        for (c, v) in pairs {
+            let (x0, x1) = (_mm256_set1_pd(x[c[0]]), _mm256_set1_pd(x[c[1]]));
+            let pv = v.as_ptr();
+            for j in 0..PANEL / 4 {
+                // SAFETY: v has 2 · PANEL entries
+                even[j] = _mm256_fmadd_pd(_mm256_loadu_pd(pv.add(4 * j)), x0, even[j]);
+                odd[j] = _mm256_fmadd_pd(_mm256_loadu_pd(pv.add(PANEL + 4 * j)), x1, odd[j]);
+            }
+        }
+        if cols.len() % 2 == 1 {
+            let xc = _mm256_set1_pd(x[cols[cols.len() - 1]]);
+            let pv = values[values.len() - PANEL..].as_ptr();
+            for (j, a) in even.iter_mut().enumerate() {
+                // SAFETY: the last PANEL entries of values
+                *a = _mm256_fmadd_pd(_mm256_loadu_pd(pv.add(4 * j)), xc, *a);
+            }
+        }
+        let mut out = [0.0; PANEL];
+        for j in 0..PANEL / 4 {
+            _mm256_storeu_pd(out.as_mut_ptr().add(4 * j), _mm256_add_pd(even[j], odd[j]));
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -160,6 +413,110 @@ mod tests {
             assert!((out[r] - exact).abs() < 1e-14);
         }
         assert!(m.stored() <= nr * nc);
+    }
+
+    fn dense_product(dense: &[f64], n: usize, x: &[f64]) -> Vec<f64> {
+        (0..n)
+            .map(|r| (0..n).map(|c| dense[r * n + c] * x[c]).sum())
+            .collect()
+    }
+
+    /// An augmented-system pattern: θ̇ rows identity, θ̈ rows dense, lag rows diagonal plus modal inputs.
+    fn augmented(m: usize, n_lag: usize) -> (Vec<f64>, usize) {
+        let n = 2 * m + n_lag;
+        let mut a = vec![0.0; n * n];
+        for r in 0..m {
+            a[r * n + m + r] = 1.0;
+        }
+        for r in m..2 * m {
+            for c in 0..n {
+                a[r * n + c] = ((r * 7 + c * 3) as f64 * 0.37).sin();
+            }
+        }
+        for r in 2 * m..n {
+            a[r * n + r] = -1.0 - r as f64;
+            for c in 0..2 * m {
+                if (r + c) % 3 != 0 {
+                    a[r * n + c] = ((r + 2 * c) as f64 * 0.11).cos();
+                }
+            }
+        }
+        (a, n)
+    }
+
+    #[test]
+    fn state_matrix_finds_the_leading_width_and_multiplies() {
+        for (m, n_lag) in [(3, 18), (7, 42), (7, 84), (1, 1)] {
+            let (a, n) = augmented(m, n_lag);
+            let s = StateMatrix::from_dense(&a, n);
+            assert_eq!(s.leading_width(), 2 * m);
+            let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin() + 0.1).collect();
+            let mut out = vec![f64::NAN; n];
+            s.matvec(&x, &mut out);
+            let exact = dense_product(&a, n, &x);
+            for (o, e) in out.iter().zip(&exact) {
+                assert!((o - e).abs() < 1e-13 * (1.0 + e.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn state_matrix_of_a_general_matrix_is_dense() {
+        for n in [1, 5, 16, 17, 40] {
+            let a: Vec<f64> = (0..n * n).map(|i| (i as f64 * 0.913).sin()).collect();
+            let s = StateMatrix::from_dense(&a, n);
+            // only the last diagonal entry can be split off
+            assert_eq!(s.leading_width(), n - 1);
+            let x: Vec<f64> = (0..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
+            let mut out = vec![0.0; n];
+            s.matvec(&x, &mut out);
+            for (o, e) in out.iter().zip(&dense_product(&a, n, &x)) {
+                assert!((o - e).abs() < 1e-13);
+            }
+        }
+        // a diagonal matrix needs no leading block
+        let s = StateMatrix::from_dense(&[2.0, 0.0, 0.0, 3.0], 2);
+        assert_eq!(s.leading_width(), 0);
+        let mut out = vec![0.0; 2];
+        s.matvec(&[1.0, 1.0], &mut out);
+        assert_eq!(out, vec![2.0, 3.0]);
+    }
+
+    #[test]
+    fn avx2_kernels_equal_the_portable_ones() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !(std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"))
+            {
+                return;
+            }
+            for (m, n_lag) in [(3, 18), (7, 42), (5, 7)] {
+                let (a, n) = augmented(m, n_lag);
+                let x: Vec<f64> = (0..n).map(|i| (i as f64 * 1.3).cos()).collect();
+                let s = StateMatrix::from_dense(&a, n);
+                let (mut fast, mut plain) = (vec![0.0; n], vec![0.0; n]);
+                // SAFETY: the features were detected above
+                unsafe { s.matvec_avx2(&x, &mut fast) };
+                s.matvec_portable(&x, &mut plain);
+                let r = RowSegments::from_dense(&a, n, n);
+                let (mut fast_rows, mut plain_rows) = (vec![0.0; n], vec![0.0; n]);
+                unsafe { r.matvec_avx2(&x, &mut fast_rows) };
+                r.matvec_portable(&x, &mut plain_rows);
+                for i in 0..n {
+                    let tol = 1e-13 * (1.0 + plain[i].abs());
+                    assert!((fast[i] - plain[i]).abs() < tol);
+                    assert!((fast_rows[i] - plain_rows[i]).abs() < tol);
+                    assert!((fast[i] - plain_rows[i]).abs() < tol);
+                }
+            }
+            for len in 0..20 {
+                let a: Vec<f64> = (0..len).map(|i| i as f64 - 3.5).collect();
+                let b: Vec<f64> = (0..len).map(|i| 1.0 / (1.0 + i as f64)).collect();
+                let fast = unsafe { avx2::dot(&a, &b) };
+                assert!((fast - dot(&a, &b)).abs() < 1e-13);
+            }
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //!
 //! Plain Rust, no Python: the bindings in `lib.rs` wrap it.
 
-use crate::matrix::RowSegments;
+use crate::matrix::{RowSegments, StateMatrix};
 use crate::nonlinear::PolyForce;
 
 /// Why a run stopped before its last step.
@@ -92,12 +92,12 @@ pub trait Rhs {
 
 /// The linear right-hand side `A x`.
 pub struct Linear {
-    pub a: RowSegments,
+    pub a: StateMatrix,
 }
 
 impl Rhs for Linear {
     fn n(&self) -> usize {
-        self.a.n_rows()
+        self.a.n()
     }
     fn eval(&self, x: &[f64], out: &mut [f64], _work: &mut [f64]) {
         self.a.matvec(x, out);
@@ -107,13 +107,13 @@ impl Rhs for Linear {
 /// The aeroelastic right-hand side `A x + [0; h(θ); 0]`: θ = x[0..m], the force (premultiplied by −M_t⁻¹
 /// on the Python side) added to the rows of θ̇ = x[m..2m].
 pub struct Aeroelastic {
-    pub a: RowSegments,
+    pub a: StateMatrix,
     pub force: Option<PolyForce>,
 }
 
 impl Rhs for Aeroelastic {
     fn n(&self) -> usize {
-        self.a.n_rows()
+        self.a.n()
     }
     fn work_len(&self) -> usize {
         self.force.as_ref().map_or(0, |f| f.work_len())
@@ -167,18 +167,19 @@ fn step<F: Rhs>(f: &F, x: &[f64], next: &mut [f64], dt: f64, w: &mut Work) -> f6
     }
     f.eval(&w.tmp, &mut w.k4, &mut w.rhs);
     let h6 = dt / 6.0;
-    let mut largest = 0.0_f64;
+    let (mut largest, mut not_a_number) = (0.0_f64, false);
     for (i, xn) in next.iter_mut().enumerate() {
         let v = x[i] + h6 * (w.k1[i] + 2.0 * (w.k2[i] + w.k3[i]) + w.k4[i]);
         *xn = v;
-        // NaN propagates through the comparison below as "not <=", handled by the caller
-        largest = if v.abs() > largest || v.is_nan() {
-            v.abs()
-        } else {
-            largest
-        };
+        largest = largest.max(v.abs());
+        not_a_number |= v.is_nan();
     }
-    largest
+    // NaN propagates through the caller's comparison as "not <="
+    if not_a_number {
+        f64::NAN
+    } else {
+        largest
+    }
 }
 
 fn push_outputs(c: &RowSegments, x: &[f64], out: &mut Vec<f64>, buf: &mut [f64]) {
@@ -340,9 +341,9 @@ pub fn integrate<F: Rhs>(
 mod tests {
     use super::*;
 
-    fn oscillator(omega: f64, zeta: f64) -> RowSegments {
+    fn oscillator(omega: f64, zeta: f64) -> StateMatrix {
         // x = [q, q'], q'' = -omega^2 q - 2 zeta omega q'
-        RowSegments::from_dense(&[0.0, 1.0, -omega * omega, -2.0 * zeta * omega], 2, 2)
+        StateMatrix::from_dense(&[0.0, 1.0, -omega * omega, -2.0 * zeta * omega], 2)
     }
 
     fn settings(dt: f64, n: u64) -> Settings {
@@ -402,7 +403,7 @@ mod tests {
     #[test]
     fn divergence_stops_with_time_and_keeps_samples() {
         let f = Linear {
-            a: RowSegments::from_dense(&[1.0], 1, 1),
+            a: StateMatrix::from_dense(&[1.0], 1),
         };
         let c = RowSegments::from_dense(&[1.0], 1, 1);
         let mut s = settings(0.01, 10_000);
@@ -466,7 +467,7 @@ mod tests {
     #[test]
     fn cubic_force_matches_duffing_energy() {
         // q'' + q + q³ = 0 as x' = A x + [0; −q³]: energy ½q'² + ½q² + ¼q⁴ is conserved to O(dt⁴)
-        let a = RowSegments::from_dense(&[0.0, 1.0, -1.0, 0.0], 2, 2);
+        let a = StateMatrix::from_dense(&[0.0, 1.0, -1.0, 0.0], 2);
         let force = PolyForce::new(1, &[0.0], &[-1.0]).unwrap();
         let f = Aeroelastic {
             a,

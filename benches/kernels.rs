@@ -1,0 +1,89 @@
+//! Timings of the Rust kernels alone (no Python): the state-matrix product, the packed polynomial force and a
+//! whole RK4 step, on matrices with the sparsity of the augmented system (θ̇ rows identity, θ̈ rows dense,
+//! lag rows diagonal plus modal inputs; 6m lag states as the combined layout). Prints nanoseconds per call,
+//! the best of seven repeats, and the row-segment product as the baseline measured in the same run.
+//!
+//! Run: cargo bench --bench kernels
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use twbrs::matrix::{RowSegments, StateMatrix};
+use twbrs::nonlinear::{n_pairs, n_triples, PolyForce};
+use twbrs::rk4::{integrate, Aeroelastic, Settings};
+
+fn augmented(m: usize) -> (Vec<f64>, usize) {
+    let n = 8 * m;
+    let mut a = vec![0.0; n * n];
+    for r in 0..m {
+        a[r * n + m + r] = 1.0;
+    }
+    for r in m..2 * m {
+        for c in 0..n {
+            a[r * n + c] = ((r * 7 + c * 3) as f64 * 0.37).sin();
+        }
+    }
+    for r in 2 * m..n {
+        a[r * n + r] = -1.0 - (r % 6) as f64;
+        for c in 0..2 * m {
+            a[r * n + c] = ((r + 2 * c) as f64 * 0.11).cos();
+        }
+    }
+    (a, n)
+}
+
+fn best_ns(calls: usize, mut f: impl FnMut()) -> f64 {
+    (0..7)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..calls {
+                f();
+            }
+            t.elapsed().as_secs_f64() * 1e9 / calls as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn main() {
+    println!(
+        "{:>3} {:>6} {:>14} {:>14} {:>10} {:>12}",
+        "m", "states", "rows ns/call", "state ns/call", "force ns", "RK4 step ns"
+    );
+    for m in [3, 5, 7, 10, 15] {
+        let (a, n) = augmented(m);
+        let rows = RowSegments::from_dense(&a, n, n);
+        let state = StateMatrix::from_dense(&a, n);
+        let x: Vec<f64> = (0..n).map(|i| 1e-2 * (i as f64 * 0.7).sin()).collect();
+        let mut out = vec![0.0; n];
+        let t_rows = best_ns(200_000, || rows.matvec(black_box(&x), black_box(&mut out)));
+        let t_state = best_ns(200_000, || state.matvec(black_box(&x), black_box(&mut out)));
+        let q: Vec<f64> = (0..m * n_pairs(m)).map(|i| (i as f64).cos()).collect();
+        let c: Vec<f64> = (0..m * n_triples(m))
+            .map(|i| (i as f64 * 0.3).sin())
+            .collect();
+        let force = PolyForce::new(m, &q, &c).expect("shapes");
+        let mut work = vec![0.0; force.work_len()];
+        let t_force = best_ns(200_000, || {
+            force.add_to(black_box(&x[..m]), black_box(&mut out[m..2 * m]), &mut work)
+        });
+        let rhs = Aeroelastic {
+            a: state,
+            force: Some(force),
+        };
+        let out_c = RowSegments::from_dense(&vec![1.0; n], 1, n);
+        let steps = 20_000;
+        let settings = Settings {
+            t0: 0.0,
+            dt: 1e-4,
+            n_steps: steps,
+            every: 100,
+            bound: f64::INFINITY,
+            poll_every: 2048,
+            event_state: false,
+        };
+        let t_step = best_ns(1, || {
+            black_box(integrate(&rhs, &out_c, &x, settings, &[], || false));
+        }) / steps as f64;
+        println!("{m:3} {n:6} {t_rows:14.1} {t_state:14.1} {t_force:10.1} {t_step:12.1}");
+    }
+}
