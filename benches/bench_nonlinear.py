@@ -62,7 +62,7 @@ def main() -> None:
         over = {**CASE, "model.lag_layout": layout, "model.modes": m, "model.trial_functions": max(9, (m + 5) // 2)}
         s = System.from_case(cases.load("composite-cas", over), MACH)
         n = 100_000
-        t_r = best(lambda: simulate(s, n * dt, dt, every=100))
+        t_r = best(lambda: simulate(s, n * dt, dt, every=100), 5)
         n_np = 4000
         x0 = np.zeros(s.n_states)
         x0[:m] = 1e-6
@@ -107,15 +107,15 @@ def main() -> None:
                 if np.abs(c @ sol.y - ref).max() / scale <= err:
                     break
                 rtol /= 2
-            t_ivp = best(lambda: ivp(method, rtol), 1)
+            t_ivp = best(lambda: ivp(method, rtol), 3)
             width = 9 if method == "RK45" else 11
             row += f" | {rtol:{width}.1e} {sol.nfev:6d} {t_ivp * 1e3:6.0f}ms {t_ivp / t_rk4:6.0f}"
         print(row)
 
     print("\nensemble scaling (8 members, m = 7, 50 000 steps each)")
     systems = [System.from_case(cases.load("composite-cas", CASE), M) for M in np.linspace(0.6, 0.7, 8)]
-    t1 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=1), 2)
-    t2 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=2), 2)
+    t1 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=1), 3)
+    t2 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=2), 3)
     print(f"1 thread {t1:.3f} s, 2 threads {t2:.3f} s, speed-up {t1 / t2:.2f}")
 
 
