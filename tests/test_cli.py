@@ -52,6 +52,21 @@ def test_simulate_json(capsys):
         assert key in data
 
 
+def test_bifurcation_json_and_files(capsys, tmp_path):
+    png, nc = tmp_path / "b.png", tmp_path / "b.nc"
+    code, out, _ = run(capsys, "bifurcation", "composite-cas", "--set", "model.indicial=paper", "--mach-ratios", "0.98",
+                       "1.05", "--t-end", "20", "--json", "--plot", str(png), "--out", str(nc))
+    data = json.loads(out)
+    assert code == 0 and data["critical_kind"] == "flutter" and len(data["runs"]) == 2
+    below, above = data["runs"]
+    for key in ("mach_ratio", "mach", "tip_v0_amplitude", "frequency_hz", "poincare_points", "status"):
+        assert key in below
+    assert below["tip_v0_amplitude"] < 1e-9 < 1e-3 < above["tip_v0_amplitude"]
+    assert png.stat().st_size > 1000 and nc.stat().st_size > 1000
+    code, _, err = run(capsys, "bifurcation", "composite-cas", "--mach-ratios", "1.01", "--t-end", "1", "--transient", "1.5")
+    assert code == 2 and "transient" in err
+
+
 def test_modes_json(capsys):
     code, out, _ = run(capsys, "modes", "goland", "--json")
     data = json.loads(out)

@@ -2,7 +2,8 @@
 
 Reduced-order model of Farsadi, Rahmanian & Kayran (J. Fluids Struct. 92, 2020, 102812): a cantilever beam
 reduced on its linear modes, strip aerodynamics from compressible indicial functions with lag states, linear
-flutter from the state matrix and RK4 time integration in a Rust core.
+flutter from the state matrix, RK4 time integration in a Rust core, and the post-critical analysis of
+:mod:`twbrs.dynamics` (bifurcation diagrams, spectra, Poincaré sections, Lyapunov exponents).
 
 Quick start::
 
@@ -12,7 +13,7 @@ Quick start::
     print(result.critical)
 """
 
-from . import cases
+from . import cases, dynamics
 from ._checks import TwbrsInputError
 from .case import Case
 from .flutter import CriticalPoint, FlutterResult, flutter
@@ -30,6 +31,7 @@ __all__ = [
     "SystemBuilder",
     "TwbrsInputError",
     "cases",
+    "dynamics",
     "flutter",
     "simulate",
 ]

@@ -208,6 +208,55 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bifurcation(args: argparse.Namespace) -> int:
+    from .dynamics import bifurcation
+
+    case = _case(args)
+    ds = bifurcation(case, args.mach_ratios, args.t_end, args.dt, transient=args.transient, threads=args.threads)
+    if args.out:
+        ds.to_netcdf(args.out, engine="h5netcdf")
+    if args.plot:
+        from .plot import bifurcation_figure
+
+        bifurcation_figure(ds, args.plot)
+    pts, dirs = ds.poincare_tip_v0.values, ds.poincare_direction.values
+    rows = []
+    for i, r in enumerate(ds.mach_ratio.values):
+        rising = pts[i][dirs[i] == 1.0]
+        rows.append(
+            {
+                "mach_ratio": float(r),
+                "mach": float(ds.mach.values[i]),
+                "tip_v0_amplitude": float(ds.amplitude_tip_v0.values[i]),
+                "tip_phi_amplitude": float(ds.amplitude_tip_phi.values[i]),
+                "frequency_hz": float(ds.frequency.values[i]),
+                "poincare_points": int(rising.size),
+                "poincare_spread": float(np.ptp(rising)) if rising.size else 0.0,
+                "status": str(ds.status.values[i]),
+            }
+        )
+    out = {
+        "case": case.name,
+        "critical_mach": ds.attrs["critical_mach"],
+        "critical_kind": ds.attrs["critical_kind"],
+        "t_end": args.t_end,
+        "dt": ds.attrs["dt"],
+        "transient": args.transient,
+        "runs": rows,
+    }
+    if args.json:
+        _print_json(out)
+    else:
+        print(f"{case.name}: M_cr = {out['critical_mach']:.4f} ({out['critical_kind']})")
+        print(f"{'M/M_cr':>7} {'M':>7} {'v0 amp (m)':>11} {'phi amp':>10} {'f (Hz)':>7} {'points':>6} {'spread (m)':>10}")
+        for r in rows:
+            print(
+                f"{r['mach_ratio']:7.3f} {r['mach']:7.4f} {r['tip_v0_amplitude']:11.3e} {r['tip_phi_amplitude']:10.3e} "
+                f"{r['frequency_hz']:7.3f} {r['poincare_points']:6d} {r['poincare_spread']:10.2e}"
+            )
+    return 0
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from .validate import report
 
@@ -266,6 +315,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot", metavar="FILE.png")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("bifurcation", help="bifurcation diagram over M/M_cr from Poincaré sections (RK4 ensemble)")
+    case_args(sp)
+    sp.add_argument("--mach-ratios", type=float, nargs="+", required=True, metavar="R", help="M / M_cr of each run")
+    sp.add_argument("--t-end", type=float, required=True, help="s")
+    sp.add_argument("--dt", type=float, help="s (default: simulate.default_time_step)")
+    sp.add_argument("--transient", type=float, default=0.5, help="fraction of each run discarded (default 0.5)")
+    sp.add_argument("--threads", type=int, default=0, help="cores for the ensemble (0: all)")
+    sp.add_argument("--out", metavar="FILE.nc")
+    sp.add_argument("--plot", metavar="FILE.png")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_bifurcation)
 
     sp = sub.add_parser("validate", help="compare with the paper's Tables 2 and 4")
     sp.add_argument("--out", metavar="FILE.md", help="also write the report to this file")

@@ -1,5 +1,5 @@
 """Plots of the results people look at: V-g style damping/frequency, root locus, indicial functions, time
-histories. matplotlib is imported lazily with the Agg backend, so scripts and the CLI work without a display."""
+histories, bifurcation diagrams. matplotlib is imported lazily with the Agg backend, so scripts and the CLI work without a display."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    import xarray as xr
+
     from .aero.functions import IndicialSet
     from .flutter import FlutterResult
     from .simulate import SimulationResult
@@ -108,6 +110,39 @@ def time_history_figure(result: "SimulationResult", path: str | Path) -> None:
             pc.set_title("Poincaré section")
             pc.grid(alpha=0.3)
     fig.suptitle(f"{ds.attrs.get('case', '')}: M = {ds.attrs.get('mach', float('nan')):.4f} ({result.status})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def bifurcation_figure(diagram: "xr.Dataset", path: str | Path) -> None:
+    """Bifurcation diagram (the Poincaré-section values against M / M_cr, both crossing directions, paper
+    Figs. 7–18), the limit-cycle amplitude and the dominant frequency, from :func:`twbrs.dynamics.bifurcation`."""
+    plt = _plt()
+    ds = diagram
+    out = ds.attrs.get("output", "tip_v0")
+    pts = ds[f"poincare_{out}"].values
+    ratios = ds.mach_ratio.values
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
+    for d, colour in ((1.0, "C0"), (-1.0, "C3")):
+        sel = ds.poincare_direction.values == d
+        r = np.broadcast_to(ratios[:, None], pts.shape)[sel]
+        ax[0].plot(r, pts[sel], ".", ms=2, color=colour, label="rising" if d > 0 else "falling")
+    ax[0].set_xlabel("M / M_cr")
+    ax[0].set_ylabel(f"{out} at {ds.attrs.get('section', '')} = 0 ({ds[f'amplitude_{out}'].attrs.get('units', '')})")
+    ax[0].set_title("bifurcation diagram")
+    ax[0].legend(loc="best", fontsize=8)
+    ax[1].plot(ratios, ds[f"amplitude_{out}"].values, "o-")
+    ax[1].set_xlabel("M / M_cr")
+    ax[1].set_ylabel(f"{out} amplitude ({ds[f'amplitude_{out}'].attrs.get('units', '')})")
+    ax[2].plot(ratios, ds.frequency.values, "o-")
+    ax[2].axhline(ds.attrs["critical_frequency"] / (2 * np.pi), color="k", lw=0.8, ls="--", label="linear flutter")
+    ax[2].set_xlabel("M / M_cr")
+    ax[2].set_ylabel("dominant frequency (Hz)")
+    ax[2].legend(loc="best", fontsize=8)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"{ds.attrs.get('case', '')}: M_cr = {ds.attrs['critical_mach']:.4f} ({ds.attrs['critical_kind']})")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -8,6 +8,7 @@ pub mod nonlinear;
 pub mod rk4;
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::Duration;
 
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -336,20 +337,27 @@ fn integrate_ensemble<'py>(
         .map_err(|e| err(format!("thread pool: {e}")))?;
     let runs: Result<Vec<Run>, String> = py.detach(|| {
         std::thread::scope(|scope| {
-            let work = scope.spawn(|| {
-                pool.install(|| {
+            let (done, finished) = mpsc::channel::<()>();
+            let (cancel, built, cm, events, pool) = (&cancel, &built, &cm, &events, &pool);
+            let work = scope.spawn(move || {
+                let runs = pool.install(|| {
                     built
                         .par_iter()
                         .map(|m| {
-                            rk4_integrate(&m.rhs, &cm, &m.x0, s, &events, || {
+                            rk4_integrate(&m.rhs, cm, &m.x0, s, events, || {
                                 cancel.load(Ordering::Relaxed)
                             })
                         })
                         .collect::<Vec<Run>>()
-                })
+                });
+                // the receiver may be gone only if this thread outlived the loop below, which cannot happen
+                let _ = done.send(());
+                runs
             });
-            while !work.is_finished() {
-                std::thread::sleep(Duration::from_millis(20));
+            // wake at once when the work is done, else every 20 ms to poll for Ctrl-C
+            while let Err(RecvTimeoutError::Timeout) =
+                finished.recv_timeout(Duration::from_millis(20))
+            {
                 if Python::attach(|py| py.check_signals().is_err()) {
                     cancel.store(true, Ordering::Relaxed);
                 }

@@ -1,0 +1,131 @@
+"""Post-critical response analysis (paper §4.3, Figs. 6–18): spectra, bifurcation diagrams over the Mach ratio,
+Poincaré sections and the largest Lyapunov exponent, checked against analytic limits (Parseval, the normal form
+of a supercritical Hopf bifurcation, the eigenvalues of the linear system, the zero exponent of a limit cycle)."""
+
+import numpy as np
+import pytest
+import xarray as xr
+from scipy.integrate import trapezoid
+
+from twbrs import System, TwbrsInputError, cases, flutter
+from twbrs.dynamics import bifurcation, largest_lyapunov, power_spectrum, response_amplitude
+
+PAPER = {"model.indicial": "paper"}
+RATIOS = [0.99, 1.01, 1.03, 1.05]
+
+
+@pytest.fixture(scope="module")
+def case():
+    return cases.load("composite-cas", PAPER)
+
+
+@pytest.fixture(scope="module")
+def critical(case):
+    return flutter(case).critical
+
+
+@pytest.fixture(scope="module")
+def diagram(case):
+    # θ = −75°, Λ = 0 (paper Fig. 6 and Table 6: M_cr = 0.67), from the paper's 1e-6 initial condition
+    return bifurcation(case, RATIOS, 60.0, 2e-4, transient=0.6, threads=2)
+
+
+def _sine(freq_hz: float, amplitude: float, t_end: float = 40.0, dt: float = 1e-3) -> xr.Dataset:
+    t = np.arange(0.0, t_end + dt / 2, dt)
+    v = amplitude * np.sin(2 * np.pi * freq_hz * t + 0.3)
+    return xr.Dataset({"tip_v0": ("time", v, {"units": "m"})}, coords={"time": t})
+
+
+def test_power_spectrum_of_a_sine_peaks_at_its_frequency_and_obeys_parseval():
+    ds = _sine(7.3, 0.02)
+    p = power_spectrum(ds, "tip_v0", last=1.0)
+    assert p.attrs["dominant_frequency"] == pytest.approx(7.3, rel=2e-3)
+    # Parseval: the integral of the one-sided density is the variance, a²/2
+    assert trapezoid(p.values, p.frequency.values) == pytest.approx(0.02**2 / 2, rel=0.02)
+    assert p.attrs["units"] == "(m)^2/Hz"
+    assert response_amplitude(ds, "tip_v0") == pytest.approx(0.02, rel=1e-3)
+
+
+def test_bifurcation_dataset_layout(diagram, critical, tmp_path):
+    ds = diagram
+    assert ds.sizes["mach_ratio"] == len(RATIOS)
+    assert np.allclose(ds.mach.values, np.array(RATIOS) * critical.mach)
+    assert ds.attrs["critical_mach"] == pytest.approx(critical.mach)
+    assert set(ds.status.values) == {"completed"}
+    # NaN padding beyond each row's crossings, directions ±1 where there is a point
+    pts, dirs = ds.poincare_tip_v0.values, ds.poincare_direction.values
+    assert np.array_equal(np.isnan(pts), np.isnan(dirs))
+    assert set(np.unique(dirs[~np.isnan(dirs)])) == {-1.0, 1.0}
+    path = tmp_path / "bif.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    back = xr.load_dataset(path, engine="h5netcdf")
+    assert np.array_equal(back.poincare_tip_v0.values, pts, equal_nan=True)
+
+
+def test_below_the_flutter_point_the_response_decays(diagram):
+    below = diagram.sel(mach_ratio=0.99)
+    assert float(below.amplitude_tip_v0) < 1e-12  # from a tip deflection of order 1e-6 m
+    assert np.nanmax(np.abs(below.poincare_tip_v0.values)) < 1e-12
+
+
+def test_limit_cycle_amplitude_follows_the_supercritical_hopf_law(diagram):
+    # Normal form of a supercritical Hopf bifurcation: amplitude² ∝ (M − M_cr) near the onset; the paper's Fig. 6
+    # shows the amplitude growing with M beyond M_cr. Ratios of squared amplitudes against ratios of μ = M/M_cr − 1.
+    a = diagram.amplitude_tip_v0.sel(mach_ratio=[1.01, 1.03, 1.05]).values
+    assert np.all(np.diff(a) > 0)
+    assert (a[1] / a[0]) ** 2 == pytest.approx(3.0, rel=0.15)
+    assert (a[2] / a[0]) ** 2 == pytest.approx(5.0, rel=0.25)
+
+
+def test_limit_cycle_is_periodic_with_the_flutter_frequency(diagram, critical):
+    # paper Fig. 16: at M/M_cr = 1.01 the Poincaré section holds a single point per crossing direction; the cycle
+    # is born with the frequency of the critical eigenvalue (Hopf)
+    row = diagram.sel(mach_ratio=1.01)
+    pts, dirs = row.poincare_tip_v0.values, row.poincare_direction.values
+    amp = float(row.amplitude_tip_v0)
+    for d in (1.0, -1.0):
+        p = pts[dirs == d]
+        assert p.size > 100
+        assert np.ptp(p) < 1e-4 * amp
+    assert float(row.frequency) == pytest.approx(critical.frequency / (2 * np.pi), rel=0.02)
+
+
+def test_lyapunov_of_the_linear_system_is_its_rightmost_eigenvalue(case, critical):
+    # Linear x' = A x: the separation grows like exp(max Re λ · t). Below M_cr the rightmost eigenvalues are the
+    # undamped in-plane modes that the air does not load (Re λ = 0); above M_cr the flutter root. The finite-run
+    # estimate carries an O(1/T) error from the norm's swing over a cycle (docs/dynamics.md §4): ≈ 0.02 1/s here.
+    for ratio in (0.95, 1.02):
+        s = System.from_case(case, ratio * critical.mach)
+        rightmost = float(np.linalg.eigvals(s.A).real.max())
+        res = largest_lyapunov(s, 40.0, 2e-4, nonlinear=False, transient=10.0)
+        if ratio < 1:
+            assert abs(rightmost) < 1e-9 and abs(res.exponent) < 1e-3
+        else:
+            assert res.exponent == pytest.approx(rightmost, abs=0.03)
+        assert res.times.size == res.estimate.size and res.estimate[-1] == res.exponent
+
+
+def test_lyapunov_of_a_limit_cycle_is_zero(case, critical, diagram):
+    # a periodic attractor has a zero largest exponent (along the flow); here within 2 % of the linear growth rate
+    # at 1.02 M_cr (1.25 1/s)
+    for ratio in (1.01, 1.03):
+        s = System.from_case(case, ratio * critical.mach)
+        x0 = diagram.final_state.sel(mach_ratio=ratio).values
+        res = largest_lyapunov(s, 20.0, 2e-4, x0=x0, transient=5.0)
+        assert abs(res.exponent) < 0.025
+
+
+def test_bad_input(case, critical):
+    s = System.from_case(case, 0.6)
+    with pytest.raises(TwbrsInputError, match="separation"):
+        largest_lyapunov(s, 1.0, 2e-4, separation=0.0)
+    with pytest.raises(TwbrsInputError, match="transient"):
+        largest_lyapunov(s, 1.0, 2e-4, transient=2.0)
+    with pytest.raises(TwbrsInputError, match="mach_ratios"):
+        bifurcation(case, [], 1.0)
+    with pytest.raises(TwbrsInputError, match="transient"):
+        bifurcation(case, [1.01], 1.0, transient=1.0)
+    with pytest.raises(TwbrsInputError, match="output"):
+        power_spectrum(_sine(1.0, 1.0), "tip_w")
+    with pytest.raises(TwbrsInputError, match="last"):
+        response_amplitude(_sine(1.0, 1.0), last=0.0)
