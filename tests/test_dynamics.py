@@ -129,3 +129,28 @@ def test_bad_input(case, critical):
         power_spectrum(_sine(1.0, 1.0), "tip_w")
     with pytest.raises(TwbrsInputError, match="last"):
         response_amplitude(_sine(1.0, 1.0), last=0.0)
+
+
+def test_out_of_range_ratio_is_named(case, critical):
+    with pytest.raises(TwbrsInputError, match=r"mach_ratios\[1\] = 1.3 gives M"):
+        bifurcation(case, [1.01, 1.3], 1.0)
+
+
+def test_route_to_chaos_with_the_exact_aerodynamics():
+    # paper §4.3.2, Figs. 9–11 and 16–18 (θ = −75°, Λ = 0): periodic at M/M_cr = 1.01, chaotic at 1.09 (broadband
+    # PSD, a cloud in the Poincaré section). With the default (exact) indicial functions: a single section point
+    # at 1.01, and at 1.09 a cloud and a positive largest Lyapunov exponent (docs/dynamics.md §5; with the
+    # paper's own functions the response stays periodic at 1.09 — the residual recorded there).
+    exact = cases.load("composite-cas")
+    ds = bifurcation(exact, [1.01, 1.09], 100.0, 2e-4, transient=0.7, threads=2)
+    spread = []
+    for i in range(2):
+        p = ds.poincare_tip_v0.values[i][ds.poincare_direction.values[i] == 1.0]
+        spread.append(np.ptp(p) / float(ds.amplitude_tip_v0.values[i]))
+    assert spread[0] < 1e-3 and spread[1] > 0.2
+    cp_mach = ds.attrs["critical_mach"]
+    lam = [
+        largest_lyapunov(System.from_case(exact, r * cp_mach), 20.0, 2e-4, x0=ds.final_state.values[i], transient=5.0).exponent
+        for i, r in enumerate((1.01, 1.09))
+    ]
+    assert abs(lam[0]) < 0.025 and lam[1] > 0.02  # limit cycles give −0.04…0 over 20 s (docs/dynamics.md §4)

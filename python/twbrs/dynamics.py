@@ -129,7 +129,12 @@ def bifurcation(
     cp = flutter(case).critical
     if cp.kind == "none":
         raise TwbrsInputError(f"case {case.name!r} has no critical point in its Mach range; no Mach ratio to scale")
-    systems = [System.from_case(case, float(r) * cp.mach) for r in ratios]
+    systems = []
+    for i, r in enumerate(ratios):
+        try:
+            systems.append(System.from_case(case, float(r) * cp.mach))
+        except TwbrsInputError as exc:
+            raise TwbrsInputError(f"mach_ratios[{i}] = {r:g} gives M = {r * cp.mach:.6g} (M_cr = {cp.mach:.6g}): {exc}") from exc
     dt = min(default_time_step(s) for s in systems) if dt is None else positive("dt", dt, "s")
     every = max(1, int(round(1e-3 / dt)))  # outputs at about 1 kHz: many samples per period of the first modes
     x0s = None if x0 is None else [x0] * len(systems)
