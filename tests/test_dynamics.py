@@ -154,3 +154,31 @@ def test_route_to_chaos_with_the_exact_aerodynamics():
         for i, r in enumerate((1.01, 1.09))
     ]
     assert abs(lam[0]) < 0.025 and lam[1] > 0.02  # limit cycles give −0.04…0 over 20 s (docs/dynamics.md §4)
+
+
+def test_sweep_raises_the_critical_mach_and_lowers_the_amplitude_at_equal_mach(case):
+    # paper §4.3.3 and Fig. 12 (θ = −75°): "with the introduction of the wing sweep, critical Mach number increases
+    # and amplitudes of oscillations reduce compared to the unswept wing at the same post-critical Mach number"
+    from twbrs.dynamics import bifurcation_sweep
+
+    ds = bifurcation_sweep(case, {"flow.sweep": [0.0, 30.0]}, [1.01, 1.03, 1.05], 60.0, 2e-4, transient=0.6)
+    assert ds.amplitude_tip_v0.dims == ("sweep", "mach_ratio")
+    assert set(ds.status.values.ravel()) == {"completed"}
+    m_cr = ds.critical_mach.values
+    assert m_cr[1] > m_cr[0]
+    unswept = ds.sel(sweep=0.0)
+    swept = ds.sel(sweep=30.0)
+    inside = (swept.mach.values >= unswept.mach.values[0]) & (swept.mach.values <= unswept.mach.values[-1])
+    assert inside.any()
+    same_mach = np.interp(swept.mach.values[inside], unswept.mach.values, unswept.amplitude_tip_v0.values)
+    assert np.all(swept.amplitude_tip_v0.values[inside] < same_mach)
+
+
+def test_sweep_keeps_going_past_a_point_out_of_range(case):
+    from twbrs.dynamics import bifurcation_sweep
+
+    ds = bifurcation_sweep(case, {"flow.sweep": [0.0, 45.0]}, [1.01, 1.12], 2.0, 2e-4)
+    assert set(ds.status.sel(sweep=0.0).values) == {"completed"}
+    assert all("out of range" in s for s in ds.status.sel(sweep=45.0).values)
+    assert np.all(np.isnan(ds.amplitude_tip_v0.sel(sweep=45.0).values))
+    assert ds.critical_kind.sel(sweep=45.0).item() == "error"

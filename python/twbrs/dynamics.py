@@ -9,9 +9,10 @@ docs/dynamics.md.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import xarray as xr
@@ -177,6 +178,84 @@ def bifurcation(
             "section": section,
         },
     )
+
+
+def bifurcation_sweep(
+    case: Case,
+    parameters: Mapping[str, Sequence[Any]],
+    mach_ratios: Sequence[float],
+    t_end: float,
+    dt: float | None = None,
+    *,
+    transient: float = 0.5,
+    threads: int = 0,
+) -> xr.Dataset:
+    """:func:`bifurcation` over the grid of ``parameters`` (dotted case keys → values, as
+    :func:`twbrs.sweep.flutter_sweep`), e.g. ``{"flow.sweep": [0, 15, 30, 45]}`` for paper Figs. 12–18 or
+    ``{"structure.fiber_angle": [-45, -60, -75, -90]}`` for Fig. 8.
+
+    Returns the variables of :func:`bifurcation` with one leading dimension per parameter (``sweep``,
+    ``fiber_angle`` or the dotted key) and ``critical_mach``, ``critical_kind``, ``critical_frequency`` (rad/s)
+    per grid point; ``mach`` becomes a variable. Crossing rows are NaN-padded to the longest. A grid point whose
+    case has no critical point, or whose ratios leave the aerodynamic range, keeps NaN data and the reason in
+    ``status`` (the sweep goes on).
+    """
+    from .sweep import _COORD_NAMES, _UNITS
+
+    if not parameters:
+        raise TwbrsInputError("bifurcation_sweep: parameters is empty; give at least one key with values")
+    keys = list(parameters)
+    values = [list(parameters[k]) for k in keys]
+    ratios = finite_array("mach_ratios", mach_ratios).ravel()
+    points: list[xr.Dataset | str] = []
+    for combo in itertools.product(*values):
+        try:
+            points.append(bifurcation(case.with_overrides(dict(zip(keys, combo))), ratios, t_end, dt, transient=transient, threads=threads))
+        except TwbrsInputError as exc:
+            points.append(f"{dict(zip(keys, combo))}: {exc}")
+    good = [p for p in points if isinstance(p, xr.Dataset)]
+    if not good:
+        raise TwbrsInputError(f"no grid point could be run; the first reason: {points[0]}")
+    width = max(p.sizes["crossing"] for p in good)
+    if len({p.sizes["state"] for p in good}) > 1:
+        raise TwbrsInputError("bifurcation_sweep: the grid changes the number of states (e.g. model.modes); sweep it in separate calls")
+    shape = tuple(len(v) for v in values)
+    dims = [_COORD_NAMES.get(k, k) for k in keys]
+    template = good[0]
+    data: dict[str, Any] = {}
+    per_var = {name: [] for name in list(template.data_vars) + ["mach"]}
+    crit = {"critical_mach": [], "critical_kind": [], "critical_frequency": []}
+    for p in points:
+        if isinstance(p, str):
+            for name in per_var:
+                like = template[name]
+                sizes = {**like.sizes, "crossing": width} if "crossing" in like.dims else dict(like.sizes)
+                fill = np.full(tuple(sizes[d] for d in like.dims), np.nan)
+                per_var[name].append(np.full(fill.shape, p, dtype=object) if name == "status" else fill)
+            crit["critical_mach"].append(np.nan)
+            crit["critical_kind"].append("error")
+            crit["critical_frequency"].append(np.nan)
+            continue
+        p = p.pad(crossing=(0, width - p.sizes["crossing"]), constant_values=np.nan)
+        for name in per_var:
+            per_var[name].append(p[name].values)
+        for name in crit:
+            crit[name].append(p.attrs[name])
+    for name, arrays in per_var.items():
+        like = template[name]
+        stacked = np.stack([np.asarray(a, dtype=object if name == "status" else float) for a in arrays])
+        stacked = stacked.reshape(shape + stacked.shape[1:])
+        if name == "status":
+            stacked = stacked.astype(str)
+        data[name] = (dims + list(like.dims), stacked, like.attrs)
+    for name, v in crit.items():
+        arr = np.array(v, dtype=str if name == "critical_kind" else float).reshape(shape)
+        data[name] = (dims, arr, {"units": "rad/s"} if name == "critical_frequency" else {})
+    coords = {d: (d, np.asarray(v), {"units": _UNITS.get(d, "")}) for d, v in zip(dims, values)}
+    coords["mach_ratio"] = ("mach_ratio", ratios)
+    attrs = {k: template.attrs[k] for k in ("case", "transient", "t_end", "output", "section")}
+    attrs["dt"] = min(p.attrs["dt"] for p in good)
+    return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 def _dominant(run: SimulationResult, output: str, last: float) -> float:
