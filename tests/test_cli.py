@@ -59,8 +59,9 @@ def test_bifurcation_json_and_files(capsys, tmp_path):
     data = json.loads(out)
     assert code == 0 and data["critical_kind"] == "flutter" and len(data["runs"]) == 2
     below, above = data["runs"]
-    for key in ("mach_ratio", "mach", "tip_v0_amplitude", "frequency_hz", "poincare_points", "status"):
+    for key in ("mach_ratio", "mach", "tip_v0_amplitude", "frequency_hz", "poincare_points", "status", "response"):
         assert key in below
+    assert below["response"] == "decaying" and below["lyapunov_exponent"] is None
     assert below["tip_v0_amplitude"] < 1e-9 < 1e-3 < above["tip_v0_amplitude"]
     assert png.stat().st_size > 1000 and nc.stat().st_size > 1000
     code, _, err = run(capsys, "bifurcation", "composite-cas", "--mach-ratios", "1.01", "--t-end", "1", "--transient", "1.5")

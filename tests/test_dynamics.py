@@ -8,7 +8,8 @@ import xarray as xr
 from scipy.integrate import trapezoid
 
 from twbrs import System, TwbrsInputError, cases, flutter
-from twbrs.dynamics import bifurcation, largest_lyapunov, power_spectrum, response_amplitude
+from twbrs.dynamics import bifurcation, classify_response, largest_lyapunov, power_spectrum, response_amplitude
+from twbrs.simulate import SimulationResult
 
 PAPER = {"model.indicial": "paper"}
 RATIOS = [0.99, 1.01, 1.03, 1.05]
@@ -60,6 +61,10 @@ def test_bifurcation_dataset_layout(diagram, critical, tmp_path):
     ds.to_netcdf(path, engine="h5netcdf")
     back = xr.load_dataset(path, engine="h5netcdf")
     assert np.array_equal(back.poincare_tip_v0.values, pts, equal_nan=True)
+
+
+def test_responses_are_classified(diagram):
+    assert list(diagram.response.values) == ["decaying", "periodic", "periodic", "periodic"]
 
 
 def test_below_the_flutter_point_the_response_decays(diagram):
@@ -139,21 +144,39 @@ def test_out_of_range_ratio_is_named(case, critical):
 def test_route_to_chaos_with_the_exact_aerodynamics():
     # paper §4.3.2, Figs. 9–11 and 16–18 (θ = −75°, Λ = 0): periodic at M/M_cr = 1.01, chaotic at 1.09 (broadband
     # PSD, a cloud in the Poincaré section). With the default (exact) indicial functions: a single section point
-    # at 1.01, and at 1.09 a cloud and a positive largest Lyapunov exponent (docs/dynamics.md §5; with the
+    # at 1.01, and at 1.09 a cloud and a positive largest Lyapunov exponent (docs/dynamics.md §6; with the
     # paper's own functions the response stays periodic at 1.09 — the residual recorded there).
     exact = cases.load("composite-cas")
-    ds = bifurcation(exact, [1.01, 1.09], 100.0, 2e-4, transient=0.7, threads=2)
+    ds = bifurcation(exact, [1.01, 1.09], 100.0, 2e-4, transient=0.7, threads=2, lyapunov=20.0)
     spread = []
     for i in range(2):
         p = ds.poincare_tip_v0.values[i][ds.poincare_direction.values[i] == 1.0]
         spread.append(np.ptp(p) / float(ds.amplitude_tip_v0.values[i]))
     assert spread[0] < 1e-3 and spread[1] > 0.2
-    cp_mach = ds.attrs["critical_mach"]
-    lam = [
-        largest_lyapunov(System.from_case(exact, r * cp_mach), 20.0, 2e-4, x0=ds.final_state.values[i], transient=5.0).exponent
-        for i, r in enumerate((1.01, 1.09))
-    ]
+    lam = ds.lyapunov_exponent.values
     assert abs(lam[0]) < 0.025 and lam[1] > 0.02  # limit cycles give −0.04…0 over 20 s (docs/dynamics.md §4)
+    assert list(ds.response.values) == ["periodic", "chaotic"]
+
+
+def _synthetic(v: np.ndarray, status: str = "completed") -> SimulationResult:
+    t = np.linspace(0.0, 10.0, v.size)
+    ds = xr.Dataset({"tip_v0": ("time", v, {"units": "m"})}, coords={"time": t})
+    return SimulationResult(ds, np.zeros(1), 10.0, status, 10.0, "", v.size - 1)
+
+
+def test_classify_response_classes():
+    t = np.linspace(0.0, 10.0, 20001)
+    cycle = np.sin(2 * np.pi * 5 * t)
+    assert classify_response(_synthetic(cycle), np.full(20, 1.0)) == "periodic"
+    assert classify_response(_synthetic(np.exp(-0.3 * t) * cycle), np.exp(-0.3 * np.arange(20))) == "decaying"
+    assert classify_response(_synthetic(np.exp(0.3 * t) * cycle), np.exp(0.3 * np.arange(20))) == "growing"
+    assert classify_response(_synthetic(cycle, "diverged"), np.ones(3)) == "diverged"
+    settling = 1.0 + 0.1 * np.exp(-0.15 * np.arange(20))
+    assert classify_response(_synthetic(cycle), settling) == "converging"
+    scattered = np.random.default_rng(1).uniform(0.5, 1.0, 40)
+    assert classify_response(_synthetic(cycle), scattered) == "aperiodic"
+    assert classify_response(_synthetic(cycle), scattered, exponent=0.0) == "quasi-periodic"
+    assert classify_response(_synthetic(cycle), scattered, exponent=0.1) == "chaotic"
 
 
 def test_sweep_raises_the_critical_mach_and_lowers_the_amplitude_at_equal_mach(case):

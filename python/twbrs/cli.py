@@ -212,7 +212,9 @@ def cmd_bifurcation(args: argparse.Namespace) -> int:
     from .dynamics import bifurcation
 
     case = _case(args)
-    ds = bifurcation(case, args.mach_ratios, args.t_end, args.dt, transient=args.transient, threads=args.threads)
+    ds = bifurcation(
+        case, args.mach_ratios, args.t_end, args.dt, transient=args.transient, threads=args.threads, lyapunov=args.lyapunov
+    )
     if args.out:
         ds.to_netcdf(args.out, engine="h5netcdf")
     if args.plot:
@@ -232,6 +234,8 @@ def cmd_bifurcation(args: argparse.Namespace) -> int:
                 "frequency_hz": float(ds.frequency.values[i]),
                 "poincare_points": int(rising.size),
                 "poincare_spread": float(np.ptp(rising)) if rising.size else 0.0,
+                "response": str(ds.response.values[i]),
+                "lyapunov_exponent": None if math.isnan(ds.lyapunov_exponent.values[i]) else float(ds.lyapunov_exponent.values[i]),
                 "status": str(ds.status.values[i]),
             }
         )
@@ -248,11 +252,12 @@ def cmd_bifurcation(args: argparse.Namespace) -> int:
         _print_json(out)
     else:
         print(f"{case.name}: M_cr = {out['critical_mach']:.4f} ({out['critical_kind']})")
-        print(f"{'M/M_cr':>7} {'M':>7} {'v0 amp (m)':>11} {'phi amp':>10} {'f (Hz)':>7} {'points':>6} {'spread (m)':>10}")
+        print(f"{'M/M_cr':>7} {'M':>7} {'v0 amp (m)':>11} {'phi amp':>10} {'f (Hz)':>7} {'points':>6} {'spread (m)':>10} {'lambda1':>8}  response")
         for r in rows:
+            lam = "" if r["lyapunov_exponent"] is None else f"{r['lyapunov_exponent']:+.3f}"
             print(
                 f"{r['mach_ratio']:7.3f} {r['mach']:7.4f} {r['tip_v0_amplitude']:11.3e} {r['tip_phi_amplitude']:10.3e} "
-                f"{r['frequency_hz']:7.3f} {r['poincare_points']:6d} {r['poincare_spread']:10.2e}"
+                f"{r['frequency_hz']:7.3f} {r['poincare_points']:6d} {r['poincare_spread']:10.2e} {lam:>8}  {r['response']}"
             )
     return 0
 
@@ -323,6 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--dt", type=float, help="s (default: simulate.default_time_step)")
     sp.add_argument("--transient", type=float, default=0.5, help="fraction of each run discarded (default 0.5)")
     sp.add_argument("--threads", type=int, default=0, help="cores for the ensemble (0: all)")
+    sp.add_argument("--lyapunov", type=float, metavar="T", help="also the largest Lyapunov exponent from a T-second run")
     sp.add_argument("--out", metavar="FILE.nc")
     sp.add_argument("--plot", metavar="FILE.png")
     sp.add_argument("--json", action="store_true")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 import xarray as xr
@@ -23,6 +23,14 @@ from ._checks import TwbrsInputError, choice, finite_array, integer, positive
 from .case import Case
 from .simulate import DEFAULT_OUTPUTS, OUTPUT_UNITS, SimulationResult, default_time_step, initial_state, simulate_ensemble
 from .system import System
+
+if TYPE_CHECKING:  # pragma: no cover
+    from distributed import Client
+
+# Response classification thresholds (docs/dynamics.md §5): heuristics, named so that they can be read and changed.
+STATIONARY = 0.01  # largest relative change of the amplitude between the last two tenths of a run
+PERIODIC_SPREAD = 1e-3  # largest peak-to-peak of one direction's section values over the amplitude
+CHAOTIC_EXPONENT = 0.02  # 1/s; smallest largest-Lyapunov estimate called chaotic (limit cycles: −0.04…0 over 20 s)
 
 
 def _samples(run: SimulationResult | xr.Dataset, output: str, last: float) -> tuple[np.ndarray, float]:
@@ -91,6 +99,7 @@ def bifurcation(
     section: str = "tip_phi",
     x0: np.ndarray | None = None,
     threads: int = 0,
+    lyapunov: float | None = None,
 ) -> xr.Dataset:
     """Bifurcation diagram over the Mach ratio M / M_cr (paper Figs. 7–18): one nonlinear run per ratio (in
     parallel), from the paper's initial condition unless ``x0`` is given, and the values of ``output`` where
@@ -106,12 +115,15 @@ def bifurcation(
         output, section: the sampled output and the one whose zero crossings define the section.
         x0: initial state for every run (n_states,), e.g. a saved limit cycle to continue from.
         threads: cores for the ensemble (0: all).
+        lyapunov: when given, the length (s) of a :func:`largest_lyapunov` run from each final state (its first
+            quarter as transient), which splits aperiodic responses into quasi-periodic and chaotic.
 
     Returns:
         Dataset on ``mach_ratio`` (coordinate ``mach`` alongside) and ``crossing``: ``poincare_<output>`` and
         ``poincare_direction`` (+1/−1; NaN-padded), ``amplitude_<output>`` and ``amplitude_<section>`` (half
         peak-to-peak over the last 20 %), ``frequency`` (dominant, Hz, after the transient), ``status``,
-        ``stop_time`` (s) and ``final_state`` (to continue a run); attributes ``critical_mach``,
+        ``stop_time`` (s), ``final_state`` (to continue a run), ``response`` (:func:`classify_response`) and
+        ``lyapunov_exponent`` (1/s, NaN unless ``lyapunov``); attributes ``critical_mach``,
         ``critical_kind``, ``critical_frequency`` (rad/s), ``transient``, ``dt``, ``t_end``.
     """
     from .flutter import flutter
@@ -153,6 +165,16 @@ def bifurcation(
     amp_out = [response_amplitude(r, output, min(0.2, last)) for r in runs]
     amp_sec = [response_amplitude(r, section, min(0.2, last)) for r in runs]
     freq = [_dominant(r, output, last) for r in runs]
+    exponents = np.full(len(runs), np.nan)
+    if lyapunov is not None:
+        lyapunov = positive("lyapunov", lyapunov, "s")
+        for i, (s, r) in enumerate(zip(systems, runs)):
+            if r.status == "completed":
+                exponents[i] = largest_lyapunov(s, lyapunov, dt, r.final_state, transient=lyapunov / 4).exponent
+    response = [
+        classify_response(r, p[d == 1], None if math.isnan(e) else float(e), output)
+        for r, p, d, e in zip(runs, points, directions, exponents)
+    ]
     unit = OUTPUT_UNITS
     return xr.Dataset(
         {
@@ -164,6 +186,8 @@ def bifurcation(
             "status": (("mach_ratio",), np.array([r.status for r in runs], dtype=str)),
             "stop_time": (("mach_ratio",), np.array([r.stop_time for r in runs]), {"units": "s"}),
             "final_state": (("mach_ratio", "state"), np.array([r.final_state for r in runs])),
+            "response": (("mach_ratio",), np.array(response, dtype=str), {"long_name": "classify_response (docs/dynamics.md §5)"}),
+            "lyapunov_exponent": (("mach_ratio",), exponents, {"units": "1/s"}),
         },
         coords={"mach_ratio": ratios, "mach": ("mach_ratio", ratios * cp.mach)},
         attrs={
@@ -189,6 +213,8 @@ def bifurcation_sweep(
     *,
     transient: float = 0.5,
     threads: int = 0,
+    workers: int = 1,
+    client: "Client | None" = None,
 ) -> xr.Dataset:
     """:func:`bifurcation` over the grid of ``parameters`` (dotted case keys → values, as
     :func:`twbrs.sweep.flutter_sweep`), e.g. ``{"flow.sweep": [0, 15, 30, 45]}`` for paper Figs. 12–18 or
@@ -198,21 +224,18 @@ def bifurcation_sweep(
     ``fiber_angle`` or the dotted key) and ``critical_mach``, ``critical_kind``, ``critical_frequency`` (rad/s)
     per grid point; ``mach`` becomes a variable. Crossing rows are NaN-padded to the longest. A grid point whose
     case has no critical point, or whose ratios leave the aerodynamic range, keeps NaN data and the reason in
-    ``status`` (the sweep goes on).
+    ``status`` (the sweep goes on). Grid points run one after another (each an ensemble on ``threads`` cores),
+    on ``workers`` local processes, or on the workers of a Dask distributed ``client``.
     """
-    from .sweep import _COORD_NAMES, _UNITS
+    from .sweep import _COORD_NAMES, _UNITS, run_points
 
     if not parameters:
         raise TwbrsInputError("bifurcation_sweep: parameters is empty; give at least one key with values")
     keys = list(parameters)
     values = [list(parameters[k]) for k in keys]
     ratios = finite_array("mach_ratios", mach_ratios).ravel()
-    points: list[xr.Dataset | str] = []
-    for combo in itertools.product(*values):
-        try:
-            points.append(bifurcation(case.with_overrides(dict(zip(keys, combo))), ratios, t_end, dt, transient=transient, threads=threads))
-        except TwbrsInputError as exc:
-            points.append(f"{dict(zip(keys, combo))}: {exc}")
+    jobs = [(case.to_dict(), dict(zip(keys, combo)), ratios, t_end, dt, transient, threads) for combo in itertools.product(*values)]
+    points: list[xr.Dataset | str] = run_points(_bifurcation_point, jobs, workers, client)
     good = [p for p in points if isinstance(p, xr.Dataset)]
     if not good:
         raise TwbrsInputError(f"no grid point could be run; the first reason: {points[0]}")
@@ -225,13 +248,14 @@ def bifurcation_sweep(
     data: dict[str, Any] = {}
     per_var = {name: [] for name in list(template.data_vars) + ["mach"]}
     crit = {"critical_mach": [], "critical_kind": [], "critical_frequency": []}
+    text = {name for name in per_var if template[name].dtype.kind == "U"}
     for p in points:
         if isinstance(p, str):
             for name in per_var:
                 like = template[name]
                 sizes = {**like.sizes, "crossing": width} if "crossing" in like.dims else dict(like.sizes)
-                fill = np.full(tuple(sizes[d] for d in like.dims), np.nan)
-                per_var[name].append(np.full(fill.shape, p, dtype=object) if name == "status" else fill)
+                shape_like = tuple(sizes[d] for d in like.dims)
+                per_var[name].append(np.full(shape_like, p if name == "status" else "", dtype=object) if name in text else np.full(shape_like, np.nan))
             crit["critical_mach"].append(np.nan)
             crit["critical_kind"].append("error")
             crit["critical_frequency"].append(np.nan)
@@ -243,9 +267,9 @@ def bifurcation_sweep(
             crit[name].append(p.attrs[name])
     for name, arrays in per_var.items():
         like = template[name]
-        stacked = np.stack([np.asarray(a, dtype=object if name == "status" else float) for a in arrays])
+        stacked = np.stack([np.asarray(a, dtype=object if name in text else float) for a in arrays])
         stacked = stacked.reshape(shape + stacked.shape[1:])
-        if name == "status":
+        if name in text:
             stacked = stacked.astype(str)
         data[name] = (dims + list(like.dims), stacked, like.attrs)
     for name, v in crit.items():
@@ -256,6 +280,60 @@ def bifurcation_sweep(
     attrs = {k: template.attrs[k] for k in ("case", "transient", "t_end", "output", "section")}
     attrs["dt"] = min(p.attrs["dt"] for p in good)
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _window_amplitude(ds: xr.Dataset, output: str, lo: float, hi: float) -> float:
+    """Half the peak-to-peak value of ``output`` between the fractions ``lo`` and ``hi`` of the run's samples."""
+    v = ds[output].values
+    return 0.5 * float(np.ptp(v[int(lo * v.size) : max(int(hi * v.size), int(lo * v.size) + 1)]))
+
+
+def classify_response(
+    run: SimulationResult, section_values: np.ndarray, exponent: float | None = None, output: str = "tip_v0"
+) -> str:
+    """What a run settled into, from the end of its ``output`` history, the values of ``output`` at one
+    direction's crossings of the Poincaré section after the transient (in time order), and optionally its
+    largest Lyapunov exponent (1/s). In order:
+
+    - "diverged": the run stopped early;
+    - "chaotic": the exponent exceeds CHAOTIC_EXPONENT;
+    - "decaying" / "growing": the amplitude falls / rises through each of the last five tenths of the run, by
+      more than STATIONARY over them;
+    - "periodic": the later half of the section values spreads by at most PERIODIC_SPREAD × the amplitude;
+    - "converging": the later half spreads less than half as much as the earlier half (a transient still
+      settling onto a cycle: run longer);
+    - "quasi-periodic" with an exponent (≤ CHAOTIC_EXPONENT), "aperiodic" without one.
+
+    Heuristic thresholds, docs/dynamics.md §5. Without an exponent, a chaotic transient whose amplitude drifts
+    down reads as "decaying".
+    """
+    if run.status != "completed":
+        return "diverged"
+    if exponent is not None and exponent > CHAOTIC_EXPONENT:
+        return "chaotic"
+    ds = run.dataset
+    tenths = np.array([_window_amplitude(ds, output, k / 10, (k + 1) / 10) for k in range(5, 10)])
+    change = tenths[-1] / tenths[0] - 1.0 if tenths[0] > 0 else 0.0
+    if np.all(np.diff(tenths) < 0) and change < -STATIONARY:
+        return "decaying"
+    if np.all(np.diff(tenths) > 0) and change > STATIONARY:
+        return "growing"
+    values = np.asarray(section_values, dtype=float)
+    half = values.size // 2
+    if values.size and np.ptp(values[half:]) <= PERIODIC_SPREAD * tenths[-1]:
+        return "periodic"
+    if half >= 4 and np.ptp(values[half:]) < 0.5 * np.ptp(values[:half]):
+        return "converging"
+    return "aperiodic" if exponent is None else "quasi-periodic"
+
+
+def _bifurcation_point(job: tuple) -> xr.Dataset | str:
+    """One grid point of :func:`bifurcation_sweep` (a module function, so that it pickles to other processes)."""
+    data, overrides, ratios, t_end, dt, transient, threads = job
+    try:
+        return bifurcation(Case.from_dict(data).with_overrides(overrides), ratios, t_end, dt, transient=transient, threads=threads)
+    except TwbrsInputError as exc:
+        return f"{overrides}: {exc}"
 
 
 def _dominant(run: SimulationResult, output: str, last: float) -> float:

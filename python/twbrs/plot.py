@@ -81,13 +81,16 @@ def indicial_figure(sets: Sequence["IndicialSet"], path: str | Path, tau_max: fl
 
 
 def time_history_figure(result: "SimulationResult", path: str | Path) -> None:
-    """Every output of a run against time; the tip phase portrait; and the Poincaré section when events exist
-    (tip flap displacement and rate where the tip twist crosses zero, paper Figs. 13–18)."""
+    """Every output of a run against time; the tip phase portrait; the Poincaré section when events exist (tip
+    flap displacement and rate where the tip twist crosses zero, paper Figs. 13–18); and the power spectra of the
+    tip flap displacement and twist over the second half of the run (paper Figs. 9–11)."""
+    from .dynamics import power_spectrum
+
     plt = _plt()
     ds = result.dataset
     names = [n for n in ds.data_vars if ds[n].dims == ("time",)]
-    fig = plt.figure(figsize=(14, 2.2 * len(names)))
-    grid = fig.add_gridspec(len(names), 2, width_ratios=(2.2, 1))
+    fig = plt.figure(figsize=(18, 2.2 * len(names)))
+    grid = fig.add_gridspec(len(names), 3, width_ratios=(2.2, 1, 1))
     ax = [fig.add_subplot(grid[i, 0]) for i in range(len(names))]
     for a, n in zip(ax, names):
         a.plot(ds.time.values, ds[n].values, lw=0.8)
@@ -109,6 +112,19 @@ def time_history_figure(result: "SimulationResult", path: str | Path) -> None:
             pc.set_ylabel("tip dv0/dt (m/s)")
             pc.set_title("Poincaré section")
             pc.grid(alpha=0.3)
+    spectra = [n for n in ("tip_v0", "tip_phi") if n in names]
+    if spectra and ds.sizes["time"] >= 64:
+        rows = max(1, len(names) // len(spectra))
+        for i, n in enumerate(spectra):
+            p = power_spectrum(result, n, last=0.5)
+            sp = fig.add_subplot(grid[i * rows : (i + 1) * rows, 2])
+            positive = p.values > 0
+            sp.semilogy(p.frequency.values[positive], p.values[positive], lw=0.8)
+            sp.axvline(p.attrs["dominant_frequency"], color="k", lw=0.6, ls="--")
+            sp.set_xlabel("frequency (Hz)")
+            sp.set_ylabel(f"PSD of {n} ({p.attrs['units']})")
+            sp.set_title(f"{n}: peak {p.attrs['dominant_frequency']:.3f} Hz")
+            sp.grid(alpha=0.3)
     fig.suptitle(f"{ds.attrs.get('case', '')}: M = {ds.attrs.get('mach', float('nan')):.4f} ({result.status})")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
