@@ -176,18 +176,21 @@ def bifurcation(
         for r, p, d, e in zip(runs, points, directions, exponents)
     ]
     unit = OUTPUT_UNITS
+    ratio, section_dims = ("mach_ratio",), ("mach_ratio", "crossing")
+    section_values = pad(points).reshape(len(runs), width)
+    section_directions = pad(directions).reshape(len(runs), width)
     return xr.Dataset(
         {
-            f"poincare_{output}": (("mach_ratio", "crossing"), pad(points).reshape(len(runs), width), {"units": unit[output], "long_name": f"{output} where {section} = 0"}),
-            "poincare_direction": (("mach_ratio", "crossing"), pad(directions).reshape(len(runs), width), {"long_name": f"+1 {section} rising, -1 falling"}),
-            f"amplitude_{output}": (("mach_ratio",), np.array(amp_out), {"units": unit[output]}),
-            f"amplitude_{section}": (("mach_ratio",), np.array(amp_sec), {"units": unit[section]}),
-            "frequency": (("mach_ratio",), np.array(freq), {"units": "Hz", "long_name": f"dominant frequency of {output}"}),
-            "status": (("mach_ratio",), np.array([r.status for r in runs], dtype=str)),
-            "stop_time": (("mach_ratio",), np.array([r.stop_time for r in runs]), {"units": "s"}),
+            f"poincare_{output}": (section_dims, section_values, {"units": unit[output], "long_name": f"{output} where {section} = 0"}),
+            "poincare_direction": (section_dims, section_directions, {"long_name": f"+1 {section} rising, -1 falling"}),
+            f"amplitude_{output}": (ratio, np.array(amp_out), {"units": unit[output]}),
+            f"amplitude_{section}": (ratio, np.array(amp_sec), {"units": unit[section]}),
+            "frequency": (ratio, np.array(freq), {"units": "Hz", "long_name": f"dominant frequency of {output}"}),
+            "status": (ratio, np.array([r.status for r in runs], dtype=str)),
+            "stop_time": (ratio, np.array([r.stop_time for r in runs]), {"units": "s"}),
             "final_state": (("mach_ratio", "state"), np.array([r.final_state for r in runs])),
-            "response": (("mach_ratio",), np.array(response, dtype=str), {"long_name": "classify_response (docs/dynamics.md §5)"}),
-            "lyapunov_exponent": (("mach_ratio",), exponents, {"units": "1/s"}),
+            "response": (ratio, np.array(response, dtype=str), {"long_name": "classify_response (docs/dynamics.md §5)"}),
+            "lyapunov_exponent": (ratio, exponents, {"units": "1/s"}),
         },
         coords={"mach_ratio": ratios, "mach": ("mach_ratio", ratios * cp.mach)},
         attrs={
@@ -255,7 +258,10 @@ def bifurcation_sweep(
                 like = template[name]
                 sizes = {**like.sizes, "crossing": width} if "crossing" in like.dims else dict(like.sizes)
                 shape_like = tuple(sizes[d] for d in like.dims)
-                per_var[name].append(np.full(shape_like, p if name == "status" else "", dtype=object) if name in text else np.full(shape_like, np.nan))
+                if name in text:
+                    per_var[name].append(np.full(shape_like, p if name == "status" else "", dtype=object))
+                else:
+                    per_var[name].append(np.full(shape_like, np.nan))
             crit["critical_mach"].append(np.nan)
             crit["critical_kind"].append("error")
             crit["critical_frequency"].append(np.nan)
@@ -375,9 +381,10 @@ def largest_lyapunov(
     """Largest Lyapunov exponent of the run from ``x0`` (default the paper's initial condition) by the
     two-trajectory method of Benettin et al. (docs/dynamics.md): a companion trajectory starts a distance
     d0 = ``separation`` × ‖x0‖ away along a fixed pseudo-random direction, in the energy norm of the structural
-    part ‖x‖² = Σ ω_r² θ_r² + θ̇_r² (the lag states, driven by the structure, follow it), both are integrated by the Rust RK4 for ``interval`` (default 50 steps), the separation is
-    measured, the logarithm of its growth accumulated, and the companion pulled back along the current
-    separation direction to ``separation`` × the reference's current norm.
+    part ‖x‖² = Σ ω_r² θ_r² + θ̇_r² (the lag states, driven by the structure, follow it); both are integrated
+    by the Rust RK4 for ``interval`` (default 50 steps), the separation is measured, the logarithm of its
+    growth accumulated, and the companion pulled back along the current separation direction to
+    ``separation`` × the reference's current norm.
 
     Args:
         system: the state space.  t_end: length, s.  dt: RK4 step, s (default :func:`default_time_step`).
