@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 
 from twbrs import System, cases
 from twbrs.nonlinear import mono2, mono3
+from twbrs.dynamics import bifurcation, largest_lyapunov
 from twbrs.simulate import simulate, simulate_ensemble
 
 CASE = {"model.indicial": "paper", "model.lag_layout": "combined"}
@@ -117,6 +118,15 @@ def main() -> None:
     t1 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=1), 3)
     t2 = best(lambda: simulate_ensemble(systems, 10.0, 2e-4, every=100, threads=2), 3)
     print(f"1 thread {t1:.3f} s, 2 threads {t2:.3f} s, speed-up {t1 / t2:.2f}")
+
+    print("\npost-critical analysis (twbrs.dynamics, m = 7, combined, dt = 2e-4 s)")
+    case = cases.load("composite-cas", CASE)
+    t_bif = best(lambda: bifurcation(case, [0.99, 1.01, 1.03, 1.05], 60.0, 2e-4, transient=0.6, threads=2), 3)
+    steps = 4 * 300_000
+    print(f"bifurcation, 4 ratios x 60 s (incl. the flutter solution): {t_bif:.2f} s, {steps / t_bif:.0f} steps/s over 2 cores")
+    s = System.from_case(case, 1.03 * 0.6679)
+    t_lyap = best(lambda: largest_lyapunov(s, 20.0, 2e-4, transient=5.0), 3)
+    print(f"largest Lyapunov exponent, 20 s (2 trajectories, 2000 renormalisations): {t_lyap:.2f} s, {2 * 100_000 / t_lyap:.0f} steps/s")
 
 
 if __name__ == "__main__":

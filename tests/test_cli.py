@@ -48,8 +48,10 @@ def test_simulate_json(capsys):
     code, out, _ = run(capsys, "simulate", "goland", "--mach", "0.4", "--t-end", "0.5", "--json")
     data = json.loads(out)
     assert code == 0 and not data["diverged"] and data["steps"] > 0
-    for key in ("case", "mach", "t_end", "steps", "tip_v0_amplitude", "tip_phi_amplitude", "diverged"):
+    for key in ("case", "mach", "t_end", "steps", "tip_v0_amplitude", "tip_phi_amplitude", "diverged", "frequency_hz"):
         assert key in data
+    code, out, _ = run(capsys, "simulate", "goland", "--mach", "0.3", "--t-end", "2", "--poincare", "--json")
+    assert code == 0 and json.loads(out)["response"] == "decaying"  # below the flutter Mach number
 
 
 def test_bifurcation_json_and_files(capsys, tmp_path):

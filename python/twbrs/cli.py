@@ -158,6 +158,7 @@ def cmd_indicial(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .dynamics import dominant_frequency
     from .flutter import flutter
     from .simulate import default_time_step, simulate
     from .system import System
@@ -199,7 +200,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "stop_time": res.stop_time,
         "nonlinear": system.quadratic is not None and not args.linear,
         "poincare_points": int(res.dataset.sizes["event"]),
+        "frequency_hz": dominant_frequency(res, "tip_v0", 0.5),
     }
+    if args.poincare:
+        from .dynamics import classify_response
+
+        after = (ds.event_time.values >= 0.5 * args.t_end) & (ds.event_direction.values == 1)
+        out["response"] = classify_response(res, ds.event_tip_v0.values[after])
     if args.json:
         _print_json(out)
     else:

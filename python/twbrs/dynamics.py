@@ -164,7 +164,7 @@ def bifurcation(
     last = 1.0 - transient
     amp_out = [response_amplitude(r, output, min(0.2, last)) for r in runs]
     amp_sec = [response_amplitude(r, section, min(0.2, last)) for r in runs]
-    freq = [_dominant(r, output, last) for r in runs]
+    freq = [dominant_frequency(r, output, last) for r in runs]
     exponents = np.full(len(runs), np.nan)
     if lyapunov is not None:
         lyapunov = positive("lyapunov", lyapunov, "s")
@@ -342,12 +342,13 @@ def _bifurcation_point(job: tuple) -> xr.Dataset | str:
         return f"{overrides}: {exc}"
 
 
-def _dominant(run: SimulationResult, output: str, last: float) -> float:
-    """Dominant frequency (Hz) of ``output`` over the last fraction of the run; NaN for a run too short."""
-    try:
-        return float(power_spectrum(run, output, last).attrs["dominant_frequency"])
-    except TwbrsInputError:
+def dominant_frequency(run: SimulationResult | xr.Dataset, output: str = "tip_v0", last: float = 0.5) -> float:
+    """Dominant frequency (Hz) of ``output`` over the last fraction ``last`` of the run (the peak of
+    :func:`power_spectrum`); NaN for a run too short for a spectrum (fewer than 32 samples in the window)."""
+    v, _ = _samples(run, output, last)  # checks output and last
+    if v.size < 32:
         return math.nan
+    return float(power_spectrum(run, output, last).attrs["dominant_frequency"])
 
 
 @dataclass
