@@ -142,3 +142,21 @@ def test_chunked_progress_run_equals_single_run():
         sim.CHUNK_STEPS = old
     assert np.array_equal(one.final_state, chunked.final_state)
     assert np.array_equal(one.dataset.tip_v0.values, chunked.dataset.tip_v0.values)
+
+
+def test_chunked_progress_ensemble_equals_one_call_and_stops_only_the_diverging_member(monkeypatch):
+    import sys
+
+    case = cases.load("composite-cas", PAPER)
+    systems = [System.from_case(case, m) for m in (0.66, 0.70)]  # below and above M_cr = 0.668
+    kw = dict(every=10, events=("tip_phi", "both"), bound=1e-3, threads=2)
+    one = simulate_ensemble(systems, 12.0, 2e-4, **kw)
+    monkeypatch.setattr(sys.modules["twbrs.simulate"], "CHUNK_STEPS", 1000)
+    chunked = simulate_ensemble(systems, 12.0, 2e-4, progress=True, **kw)
+    assert [r.status for r in one] == ["completed", "diverged"]
+    for a, b in zip(one, chunked):
+        assert a.status == b.status and a.steps == b.steps
+        assert a.stop_time == pytest.approx(b.stop_time, rel=1e-13)  # chunk start times t0 + k dt round apart
+        assert np.array_equal(a.final_state, b.final_state)
+        assert np.array_equal(a.dataset.tip_v0.values, b.dataset.tip_v0.values)
+        assert np.allclose(a.dataset.event_time.values, b.dataset.event_time.values, rtol=1e-13, atol=0)

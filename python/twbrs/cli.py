@@ -220,7 +220,8 @@ def cmd_bifurcation(args: argparse.Namespace) -> int:
 
     case = _case(args)
     ds = bifurcation(
-        case, args.mach_ratios, args.t_end, args.dt, transient=args.transient, threads=args.threads, lyapunov=args.lyapunov
+        case, args.mach_ratios, args.t_end, args.dt, transient=args.transient, threads=args.threads, lyapunov=args.lyapunov,
+        progress=not args.json and sys.stderr.isatty(),
     )
     if args.out:
         ds.to_netcdf(args.out, engine="h5netcdf")

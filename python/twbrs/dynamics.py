@@ -100,6 +100,7 @@ def bifurcation(
     x0: np.ndarray | None = None,
     threads: int = 0,
     lyapunov: float | None = None,
+    progress: bool = False,
 ) -> xr.Dataset:
     """Bifurcation diagram over the Mach ratio M / M_cr (paper Figs. 7–18): one nonlinear run per ratio (in
     parallel), from the paper's initial condition unless ``x0`` is given, and the values of ``output`` where
@@ -117,6 +118,7 @@ def bifurcation(
         threads: cores for the ensemble (0: all).
         lyapunov: when given, the length (s) of a :func:`largest_lyapunov` run from each final state (its first
             quarter as transient), which splits aperiodic responses into quasi-periodic and chaotic.
+        progress: show progress bars (tqdm) for the runs and the exponents.
 
     Returns:
         Dataset on ``mach_ratio`` (coordinate ``mach`` alongside) and ``crossing``: ``poincare_<output>`` and
@@ -151,7 +153,7 @@ def bifurcation(
     dt = min(default_time_step(s) for s in systems) if dt is None else positive("dt", dt, "s")
     every = max(1, int(round(1e-3 / dt)))  # outputs at about 1 kHz: many samples per period of the first modes
     x0s = None if x0 is None else [x0] * len(systems)
-    runs = simulate_ensemble(systems, t_end, dt, x0s, every=every, events=(section, "both"), threads=threads)
+    runs = simulate_ensemble(systems, t_end, dt, x0s, every=every, events=(section, "both"), threads=threads, progress=progress)
     t_cut = transient * t_end
     points, directions = [], []
     for r in runs:
@@ -170,7 +172,7 @@ def bifurcation(
         lyapunov = positive("lyapunov", lyapunov, "s")
         for i, (s, r) in enumerate(zip(systems, runs)):
             if r.status == "completed":
-                exponents[i] = largest_lyapunov(s, lyapunov, dt, r.final_state, transient=lyapunov / 4).exponent
+                exponents[i] = largest_lyapunov(s, lyapunov, dt, r.final_state, transient=lyapunov / 4, progress=progress).exponent
     response = [
         classify_response(r, p[d == 1], None if math.isnan(e) else float(e), output)
         for r, p, d, e in zip(runs, points, directions, exponents)
@@ -302,9 +304,10 @@ def classify_response(
     largest Lyapunov exponent (1/s). In order:
 
     - "diverged": the run stopped early;
+    - "growing": the amplitude rises through each of the last five tenths of the run, by more than STATIONARY
+      over them (the transient is not over; its exponent is positive too);
     - "chaotic": the exponent exceeds CHAOTIC_EXPONENT;
-    - "decaying" / "growing": the amplitude falls / rises through each of the last five tenths of the run, by
-      more than STATIONARY over them;
+    - "decaying": the amplitude falls through each of the last five tenths, by more than STATIONARY;
     - "periodic": the later half of the section values spreads by at most PERIODIC_SPREAD × the amplitude;
     - "converging": the later half spreads less than half as much as the earlier half (a transient still
       settling onto a cycle: run longer);
@@ -315,15 +318,15 @@ def classify_response(
     """
     if run.status != "completed":
         return "diverged"
-    if exponent is not None and exponent > CHAOTIC_EXPONENT:
-        return "chaotic"
     ds = run.dataset
     tenths = np.array([_window_amplitude(ds, output, k / 10, (k + 1) / 10) for k in range(5, 10)])
     change = tenths[-1] / tenths[0] - 1.0 if tenths[0] > 0 else 0.0
+    if np.all(np.diff(tenths) > 0) and change > STATIONARY:
+        return "growing"  # before "chaotic": a growing response has a positive exponent too
+    if exponent is not None and exponent > CHAOTIC_EXPONENT:
+        return "chaotic"
     if np.all(np.diff(tenths) < 0) and change < -STATIONARY:
         return "decaying"
-    if np.all(np.diff(tenths) > 0) and change > STATIONARY:
-        return "growing"
     values = np.asarray(section_values, dtype=float)
     half = values.size // 2
     if values.size and np.ptp(values[half:]) <= PERIODIC_SPREAD * tenths[-1]:
@@ -378,6 +381,7 @@ def largest_lyapunov(
     interval: float | None = None,
     transient: float = 0.0,
     nonlinear: bool = True,
+    progress: bool = False,
 ) -> LyapunovResult:
     """Largest Lyapunov exponent of the run from ``x0`` (default the paper's initial condition) by the
     two-trajectory method of Benettin et al. (docs/dynamics.md): a companion trajectory starts a distance
@@ -394,6 +398,7 @@ def largest_lyapunov(
         transient: time, s, over which the separation is renormalised but not counted (it turns towards the
             most unstable direction; counting it biases a finite run by about −ln(initial projection)/t).
         nonlinear: include the structural nonlinear forces.
+        progress: show a progress bar (tqdm) over the renormalisation intervals.
     """
     t_end = positive("t_end", t_end, "s")
     dt = default_time_step(system) if dt is None else positive("dt", dt, "s")
@@ -430,7 +435,12 @@ def largest_lyapunov(
     log_growth, counted = 0.0, 0.0
     times, estimate = np.empty(n_chunks - n_skip), np.empty(n_chunks - n_skip)
     t = 0.0
-    for i in range(n_chunks):
+    chunks = range(n_chunks)
+    if progress:
+        from tqdm import tqdm
+
+        chunks = tqdm(chunks, unit="interval", desc=f"Lyapunov M={system.mach:.4f}")
+    for i in chunks:
         runs = [_core.integrate(a, c, np.ascontiguousarray(z), t, dt, steps, steps, math.inf, quad, cub) for z in (x, y)]
         for r in runs:
             if r["status"] == "interrupted":

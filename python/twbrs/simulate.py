@@ -226,9 +226,12 @@ def simulate_ensemble(
     bound: float = math.inf,
     nonlinear: bool = True,
     threads: int = 0,
+    progress: bool = False,
 ) -> list[SimulationResult]:
     """Many independent runs (different Mach numbers, initial conditions or systems of the same size) in one
-    call, spread over ``threads`` cores (0: all) by the Rust core; same arguments as :func:`simulate`."""
+    call, spread over ``threads`` cores (0: all) by the Rust core; same arguments as :func:`simulate`. With
+    ``progress`` the ensemble runs in chunks of ``CHUNK_STEPS`` steps behind a progress bar (the same states to
+    the last bit, times to rounding; a member that diverges stops there while the others go on)."""
     if not systems:
         raise TwbrsInputError("simulate_ensemble: systems is empty")
     dt, n_steps, every = _check_run(systems[0], t_end, dt, 0.0, every)
@@ -250,18 +253,44 @@ def simulate_ensemble(
         )
     c = np.ascontiguousarray(systems[0].output_matrix(outputs))
     event_names, event_rows, event_dirs = _events(systems[0], events)
-    runs = _core.integrate_ensemble(members, c, 0.0, dt, n_steps, every, float(bound), event_rows, event_dirs, threads)
-    if any(r["status"] == "interrupted" for r in runs):
-        raise KeyboardInterrupt("ensemble interrupted")
-    return [
-        SimulationResult(
-            _dataset(s, outputs, [r], dt, every, event_names),
-            r["final_state"],
-            r["final_time"],
-            r["status"],
-            r["stop_time"],
-            r["message"],
-            int(r["steps"]),
+    chunk = n_steps if not progress else max(every, (CHUNK_STEPS // every) * every)
+    pieces: list[list[dict]] = [[] for _ in systems]
+    active = list(range(len(systems)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps * len(systems), unit="step", unit_scale=True, desc=f"{len(systems)} runs")
+    done, t = 0, 0.0
+    try:
+        while done < n_steps and active:
+            k = min(chunk, n_steps - done)
+            batch = [dict(members[i], x0=members[i]["x0"] if not pieces[i] else pieces[i][-1]["final_state"]) for i in active]
+            runs = _core.integrate_ensemble(batch, c, t, dt, k, every, float(bound), event_rows, event_dirs, threads)
+            if any(r["status"] == "interrupted" for r in runs):
+                raise KeyboardInterrupt("ensemble interrupted")
+            for i, r in zip(active, runs):
+                pieces[i].append(r)
+            if bar is not None:
+                bar.update(sum(int(r["steps"]) for r in runs))
+            active = [i for i, r in zip(active, runs) if r["status"] == "completed"]
+            done += k
+            t = done * dt
+    finally:
+        if bar is not None:
+            bar.close()
+    results = []
+    for s, runs in zip(systems, pieces):
+        last = runs[-1]
+        results.append(
+            SimulationResult(
+                _dataset(s, outputs, runs, dt, every, event_names),
+                last["final_state"],
+                last["final_time"],
+                last["status"],
+                last["stop_time"],
+                last["message"],
+                sum(int(r["steps"]) for r in runs),
+            )
         )
-        for s, r in zip(systems, runs)
-    ]
+    return results
