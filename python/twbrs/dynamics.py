@@ -220,6 +220,7 @@ def bifurcation_sweep(
     threads: int = 0,
     workers: int = 1,
     client: "Client | None" = None,
+    progress: bool = False,
 ) -> xr.Dataset:
     """:func:`bifurcation` over the grid of ``parameters`` (dotted case keys → values, as
     :func:`twbrs.sweep.flutter_sweep`), e.g. ``{"flow.sweep": [0, 15, 30, 45]}`` for paper Figs. 12–18 or
@@ -230,7 +231,8 @@ def bifurcation_sweep(
     per grid point; ``mach`` becomes a variable. Crossing rows are NaN-padded to the longest. A grid point whose
     case has no critical point, or whose ratios leave the aerodynamic range, keeps NaN data and the reason in
     ``status`` (the sweep goes on). Grid points run one after another (each an ensemble on ``threads`` cores),
-    on ``workers`` local processes, or on the workers of a Dask distributed ``client``.
+    on ``workers`` local processes, or on the workers of a Dask distributed ``client``; ``progress`` shows each
+    point's progress bar where it runs.
     """
     from .sweep import _COORD_NAMES, _UNITS, run_points
 
@@ -239,7 +241,8 @@ def bifurcation_sweep(
     keys = list(parameters)
     values = [list(parameters[k]) for k in keys]
     ratios = finite_array("mach_ratios", mach_ratios).ravel()
-    jobs = [(case.to_dict(), dict(zip(keys, combo)), ratios, t_end, dt, transient, threads) for combo in itertools.product(*values)]
+    grid = itertools.product(*values)
+    jobs = [(case.to_dict(), dict(zip(keys, combo)), ratios, t_end, dt, transient, threads, progress) for combo in grid]
     points: list[xr.Dataset | str] = run_points(_bifurcation_point, jobs, workers, client)
     good = [p for p in points if isinstance(p, xr.Dataset)]
     if not good:
@@ -338,9 +341,10 @@ def classify_response(
 
 def _bifurcation_point(job: tuple) -> xr.Dataset | str:
     """One grid point of :func:`bifurcation_sweep` (a module function, so that it pickles to other processes)."""
-    data, overrides, ratios, t_end, dt, transient, threads = job
+    data, overrides, ratios, t_end, dt, transient, threads, progress = job
     try:
-        return bifurcation(Case.from_dict(data).with_overrides(overrides), ratios, t_end, dt, transient=transient, threads=threads)
+        point = Case.from_dict(data).with_overrides(overrides)
+        return bifurcation(point, ratios, t_end, dt, transient=transient, threads=threads, progress=progress)
     except TwbrsInputError as exc:
         return f"{overrides}: {exc}"
 
