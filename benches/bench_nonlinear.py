@@ -58,9 +58,10 @@ def main() -> None:
     print(f"composite-cas, model.indicial = paper, combined lag layout (8m states), M = {MACH}, dt = 2e-4 s; outputs every 100 steps\n")
     print(f"{'m':>3} {'states':>6} {'Rust steps/s':>13} {'NumPy steps/s':>14} {'Rust/NumPy':>10}")
     dt = 2e-4
-    runs = [(m, "combined") for m in (3, 5, 7, 10, 15)] + [(7, "paper")]
-    for m, layout in runs:
-        over = {**CASE, "model.lag_layout": layout, "model.modes": m, "model.trial_functions": max(9, (m + 5) // 2)}
+    runs = [(m, "combined", "paper") for m in (3, 5, 7, 10, 15)] + [(7, "paper", "paper"), (7, "combined", "exact")]
+    for m, layout, functions in runs:
+        over = {**CASE, "model.lag_layout": layout, "model.indicial": functions, "model.modes": m,
+                "model.trial_functions": max(9, (m + 5) // 2)}
         s = System.from_case(cases.load("composite-cas", over), MACH)
         n = 100_000
         t_r = best(lambda: simulate(s, n * dt, dt, every=100), 5)
@@ -69,6 +70,7 @@ def main() -> None:
         x0[:m] = 1e-6
         t_n = best(lambda: numpy_rk4(s, x0, dt, n_np), 2)
         label = f"{m:3d} {s.n_states:6d}" + ("" if layout == "combined" else " (paper layout)")
+        label += "" if functions == "paper" else " (exact functions, the default)"
         print(f"{label} {n / t_r:13.0f} {n_np / t_n:14.0f} {(n / t_r) / (n_np / t_n):10.1f}")
 
     # Matched accuracy against solve_ivp (a work-precision table): the LCO-onset case of the nonlinear issue

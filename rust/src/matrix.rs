@@ -19,6 +19,9 @@ pub struct RowSegments {
 /// Zero gaps up to this length stay inside a run (cheaper than starting a new one).
 const MAX_GAP: usize = 3;
 
+/// Runs shorter than this are summed inline rather than by the vector dot-product kernel.
+const SHORT_RUN: usize = 4;
+
 impl RowSegments {
     /// Build from a row-major dense slice of `n_rows × n_cols` values.
     pub fn from_dense(dense: &[f64], n_rows: usize, n_cols: usize) -> Self {
@@ -116,7 +119,14 @@ impl RowSegments {
     fn row_dot(&self, r: usize, x: &[f64], dot_kernel: impl Fn(&[f64], &[f64]) -> f64) -> f64 {
         let mut acc = 0.0;
         for &(c0, off, len) in &self.segments[self.row_ptr[r]..self.row_ptr[r + 1]] {
-            acc += dot_kernel(&self.values[off..off + len], &x[c0..c0 + len]);
+            if len < SHORT_RUN {
+                // isolated entries (e.g. a θ̈ row's lag columns at a stride): no kernel call per entry
+                for (v, xi) in self.values[off..off + len].iter().zip(&x[c0..c0 + len]) {
+                    acc += v * xi;
+                }
+            } else {
+                acc += dot_kernel(&self.values[off..off + len], &x[c0..c0 + len]);
+            }
         }
         acc
     }
@@ -457,6 +467,28 @@ mod tests {
             for (o, e) in out.iter().zip(&exact) {
                 assert!((o - e).abs() < 1e-13 * (1.0 + e.abs()));
             }
+        }
+    }
+
+    #[test]
+    fn state_matrix_with_strided_lag_columns() {
+        // the exact-function layout: each θ̈ row sees one lag state in every m (isolated entries, short runs)
+        let (m, n_lag) = (7, 112);
+        let (mut a, n) = augmented(m, n_lag);
+        for r in m..2 * m {
+            for c in 2 * m..n {
+                if (c - 2 * m) % m != r - m {
+                    a[r * n + c] = 0.0;
+                }
+            }
+        }
+        let s = StateMatrix::from_dense(&a, n);
+        assert_eq!(s.leading_width(), 2 * m);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).cos()).collect();
+        let mut out = vec![0.0; n];
+        s.matvec(&x, &mut out);
+        for (o, e) in out.iter().zip(&dense_product(&a, n, &x)) {
+            assert!((o - e).abs() < 1e-13 * (1.0 + e.abs()));
         }
     }
 
