@@ -205,3 +205,12 @@ def test_sweep_keeps_going_past_a_point_out_of_range(case):
     assert all("out of range" in s for s in ds.status.sel(sweep=45.0).values)
     assert np.all(np.isnan(ds.amplitude_tip_v0.sel(sweep=45.0).values))
     assert ds.critical_kind.sel(sweep=45.0).item() == "error"
+
+
+def test_a_diverging_run_is_reported_not_hidden(case):
+    # dt = 1e-2 s is beyond RK4's stability limit for the fastest lag eigenvalue (|λ| dt ≈ 5.5 > 2.8): each run
+    # stops with its time, is classified "diverged", and no exponent is computed from it
+    ds = bifurcation(case, [1.01, 1.03], 10.0, 1e-2, transient=0.5, lyapunov=2.0)
+    assert list(ds.status.values) == ["diverged", "diverged"]
+    assert list(ds.response.values) == ["diverged", "diverged"]
+    assert np.all(ds.stop_time.values < 10.0) and np.all(np.isnan(ds.lyapunov_exponent.values))
