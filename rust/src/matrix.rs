@@ -4,6 +4,19 @@
 //! the lag states and dense only in the modal coordinates), so a matrix–vector product over contiguous runs
 //! does the dense work with unit-stride inner loops and skips the zeros.
 
+/// Whether the AVX2/FMA kernels can run on this CPU (run-time detection; the check is a cached flag).
+#[inline]
+pub(crate) fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Row-major runs of non-zero entries.
 #[derive(Debug, Clone)]
 pub struct RowSegments {
@@ -88,14 +101,10 @@ impl RowSegments {
         debug_assert_eq!(x.len(), self.n_cols);
         debug_assert_eq!(out.len(), self.n_rows);
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports the features the function is compiled for (checked above).
-                unsafe { self.matvec_avx2(x, out) };
-                return;
-            }
+        if avx2_fma() {
+            // SAFETY: the CPU supports the features the function is compiled for (checked by avx2_fma).
+            unsafe { self.matvec_avx2(x, out) };
+            return;
         }
         self.matvec_portable(x, out);
     }
@@ -230,14 +239,10 @@ impl StateMatrix {
         debug_assert_eq!(x.len(), self.n);
         debug_assert_eq!(out.len(), self.n);
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports the features the function is compiled for (checked above).
-                unsafe { self.matvec_avx2(x, out) };
-                return;
-            }
+        if avx2_fma() {
+            // SAFETY: the CPU supports the features the function is compiled for (checked by avx2_fma).
+            unsafe { self.matvec_avx2(x, out) };
+            return;
         }
         self.matvec_portable(x, out);
     }
@@ -518,9 +523,7 @@ mod tests {
     fn avx2_kernels_equal_the_portable_ones() {
         #[cfg(target_arch = "x86_64")]
         {
-            if !(std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma"))
-            {
+            if !avx2_fma() {
                 return;
             }
             for (m, n_lag) in [(3, 18), (7, 42), (5, 7)] {

@@ -2,7 +2,7 @@
 //! `h = Q · mono2(θ) + C · mono3(θ)`, with monomials over sorted index tuples in
 //! `combinations_with_replacement` order: (0,0), (0,1), …, (0,m−1), (1,1), … and likewise for triples.
 
-use crate::matrix::dot;
+use crate::matrix::{avx2_fma, dot};
 
 /// Packed polynomial force of m modal coordinates.
 #[derive(Debug, Clone)]
@@ -84,24 +84,18 @@ impl PolyForce {
     /// `out += h(θ)`; `work` needs n_pairs + n_triples entries. AVX2/FMA code when the CPU has it.
     pub fn add_to(&self, theta: &[f64], out: &mut [f64], work: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports the features the functions are compiled for (checked above).
-                unsafe {
-                    match self.lane_groups {
-                        1 => self.add_columns_avx2::<1>(theta, out, work),
-                        2 => self.add_columns_avx2::<2>(theta, out, work),
-                        3 => self.add_columns_avx2::<3>(theta, out, work),
-                        MAX_LANE_GROUPS => {
-                            self.add_columns_avx2::<MAX_LANE_GROUPS>(theta, out, work)
-                        }
-                        _ => self.add_to_avx2(theta, out, work),
-                    }
+        if avx2_fma() {
+            // SAFETY: the CPU supports the features the functions are compiled for (checked by avx2_fma).
+            unsafe {
+                match self.lane_groups {
+                    1 => self.add_columns_avx2::<1>(theta, out, work),
+                    2 => self.add_columns_avx2::<2>(theta, out, work),
+                    3 => self.add_columns_avx2::<3>(theta, out, work),
+                    MAX_LANE_GROUPS => self.add_columns_avx2::<MAX_LANE_GROUPS>(theta, out, work),
+                    _ => self.add_to_avx2(theta, out, work),
                 }
-                return;
             }
+            return;
         }
         self.add_to_with(theta, out, work, dot);
     }
