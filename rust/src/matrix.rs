@@ -17,7 +17,7 @@ pub(crate) fn avx2_fma() -> bool {
     }
 }
 
-/// Row-major runs of non-zero entries.
+/// Row-major runs of non-zero entries; runs shorter than SHORT_RUN are kept as single entries (column, value).
 #[derive(Debug, Clone)]
 pub struct RowSegments {
     n_rows: usize,
@@ -27,12 +27,17 @@ pub struct RowSegments {
     /// (first column, offset into `values`, length)
     segments: Vec<(usize, usize, usize)>,
     values: Vec<f64>,
+    /// Per row, the range of `single_cols` / `single_values` it owns.
+    single_ptr: Vec<usize>,
+    single_cols: Vec<usize>,
+    single_values: Vec<f64>,
 }
 
 /// Zero gaps up to this length stay inside a run (cheaper than starting a new one).
 const MAX_GAP: usize = 3;
 
-/// Runs shorter than this are summed inline rather than by the vector dot-product kernel.
+/// Runs shorter than this are stored as single entries and summed inline, not by the dot-product kernel (the
+/// exact-function layout puts a θ̈ row's lag states at a stride of m columns).
 const SHORT_RUN: usize = 4;
 
 impl RowSegments {
@@ -46,6 +51,8 @@ impl RowSegments {
         let mut row_ptr = Vec::with_capacity(n_rows + 1);
         let mut segments = Vec::new();
         let mut values = Vec::new();
+        let (mut single_ptr, mut single_cols, mut single_values) =
+            (vec![0], Vec::new(), Vec::new());
         row_ptr.push(0);
         for r in 0..n_rows {
             let row = &dense[r * n_cols..(r + 1) * n_cols];
@@ -68,11 +75,21 @@ impl RowSegments {
                         break;
                     }
                 }
-                segments.push((start, values.len(), end - start));
-                values.extend_from_slice(&row[start..end]);
+                if end - start < SHORT_RUN {
+                    for (k, &v) in row.iter().enumerate().take(end).skip(start) {
+                        if v != 0.0 {
+                            single_cols.push(k);
+                            single_values.push(v);
+                        }
+                    }
+                } else {
+                    segments.push((start, values.len(), end - start));
+                    values.extend_from_slice(&row[start..end]);
+                }
                 c = end;
             }
             row_ptr.push(segments.len());
+            single_ptr.push(single_cols.len());
         }
         RowSegments {
             n_rows,
@@ -80,6 +97,9 @@ impl RowSegments {
             row_ptr,
             segments,
             values,
+            single_ptr,
+            single_cols,
+            single_values,
         }
     }
 
@@ -93,7 +113,7 @@ impl RowSegments {
 
     /// Stored entries (non-zeros and the short zero gaps kept inside runs).
     pub fn stored(&self) -> usize {
-        self.values.len()
+        self.values.len() + self.single_values.len()
     }
 
     /// `out = self · x`, with AVX2/FMA code when the CPU has it (detected at run time).
@@ -128,16 +148,22 @@ impl RowSegments {
     fn row_dot(&self, r: usize, x: &[f64], dot_kernel: impl Fn(&[f64], &[f64]) -> f64) -> f64 {
         let mut acc = 0.0;
         for &(c0, off, len) in &self.segments[self.row_ptr[r]..self.row_ptr[r + 1]] {
-            if len < SHORT_RUN {
-                // isolated entries (e.g. a θ̈ row's lag columns at a stride): no kernel call per entry
-                for (v, xi) in self.values[off..off + len].iter().zip(&x[c0..c0 + len]) {
-                    acc += v * xi;
-                }
-            } else {
-                acc += dot_kernel(&self.values[off..off + len], &x[c0..c0 + len]);
-            }
+            acc += dot_kernel(&self.values[off..off + len], &x[c0..c0 + len]);
         }
-        acc
+        let (k0, k1) = (self.single_ptr[r], self.single_ptr[r + 1]);
+        // two accumulators over the single entries (a gather: no vector kernel)
+        let (mut even, mut odd) = (0.0, 0.0);
+        let cols = self.single_cols[k0..k1].chunks_exact(2);
+        let vals = self.single_values[k0..k1].chunks_exact(2);
+        let (tail_c, tail_v) = (cols.remainder(), vals.remainder());
+        for (c, v) in cols.zip(vals) {
+            even += v[0] * x[c[0]];
+            odd += v[1] * x[c[1]];
+        }
+        if let (Some(&c), Some(&v)) = (tail_c.first(), tail_v.first()) {
+            even += v * x[c];
+        }
+        acc + (even + odd)
     }
 }
 
