@@ -51,7 +51,7 @@ def test_bifurcation_dataset_layout(diagram, critical, tmp_path):
     ds = diagram
     assert ds.sizes["mach_ratio"] == len(RATIOS)
     assert np.allclose(ds.mach.values, np.array(RATIOS) * critical.mach)
-    assert ds.attrs["critical_mach"] == pytest.approx(critical.mach)
+    assert ds.attrs["critical_mach"] == pytest.approx(critical.mach) and ds.attrs["nonlinear"] == 1
     assert set(ds.status.values) == {"completed"}
     # NaN padding beyond each row's crossings, directions ±1 where there is a point
     pts, dirs = ds.poincare_tip_v0.values, ds.poincare_direction.values

@@ -125,7 +125,8 @@ def bifurcation(
         ``poincare_direction`` (+1/−1; NaN-padded), ``amplitude_<output>`` and ``amplitude_<section>`` (half
         peak-to-peak over the last 20 %), ``frequency`` (dominant, Hz, after the transient), ``status``,
         ``stop_time`` (s), ``final_state`` (to continue a run), ``response`` (:func:`classify_response`) and
-        ``lyapunov_exponent`` (1/s, NaN unless ``lyapunov``); attributes ``critical_mach``,
+        ``lyapunov_exponent`` (1/s, NaN unless ``lyapunov``); attributes ``critical_mach``, ``nonlinear`` (0
+        when the structure model has no nonlinear forces, e.g. bending-torsion, so nothing bounds the growth),
         ``critical_kind``, ``critical_frequency`` (rad/s), ``transient``, ``dt``, ``t_end``.
     """
     from .flutter import flutter
@@ -205,6 +206,7 @@ def bifurcation(
             "t_end": t_end,
             "output": output,
             "section": section,
+            "nonlinear": int(systems[0].quadratic is not None),  # 0: a linear structure, no limit cycles
         },
     )
 
