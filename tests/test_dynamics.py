@@ -214,3 +214,18 @@ def test_a_diverging_run_is_reported_not_hidden(case):
     assert list(ds.status.values) == ["diverged", "diverged"]
     assert list(ds.response.values) == ["diverged", "diverged"]
     assert np.all(ds.stop_time.values < 10.0) and np.all(np.isnan(ds.lyapunov_exponent.values))
+
+
+def test_compressible_bifurcation_curve_is_steeper_than_incompressible():
+    # paper §4.3.1, Fig. 7 (θ = −75°): the incompressible model flutters later (not conservative) and "the slopes
+    # of the bifurcation curves in the compressible model are more significant compared to incompressible
+    # curves" — amplitude per unit Mach number beyond the onset
+    slopes, onsets = {}, {}
+    for aero in ("compressible", "incompressible"):
+        case = cases.load("composite-cas", {**PAPER, "model.aerodynamics": aero})
+        ds = bifurcation(case, [1.01, 1.05], 60.0, 2e-4, transient=0.6, threads=2)
+        assert list(ds.response.values) == ["periodic", "periodic"]
+        a, m = ds.amplitude_tip_v0.values, ds.mach.values
+        slopes[aero], onsets[aero] = (a[1] - a[0]) / (m[1] - m[0]), ds.attrs["critical_mach"]
+    assert onsets["incompressible"] > onsets["compressible"]
+    assert slopes["compressible"] > 1.2 * slopes["incompressible"]
