@@ -106,8 +106,8 @@ def test_lyapunov_of_the_linear_system_is_its_rightmost_eigenvalue(case, critica
         if ratio < 1:
             assert abs(rightmost) < 1e-9 and abs(res.exponent) < 1e-3
         else:
-            assert res.exponent == pytest.approx(rightmost, abs=0.03)
-        assert res.times.size == res.estimate.size and res.estimate[-1] == res.exponent
+            assert res.exponent == pytest.approx(rightmost, rel=0.02)
+        assert res.status == "completed" and res.times.size == res.estimate.size and res.estimate[-1] == res.exponent
 
 
 def test_lyapunov_of_a_limit_cycle_is_zero(case, critical, diagram):
@@ -229,3 +229,12 @@ def test_compressible_bifurcation_curve_is_steeper_than_incompressible():
         slopes[aero], onsets[aero] = (a[1] - a[0]) / (m[1] - m[0]), ds.attrs["critical_mach"]
     assert onsets["incompressible"] > onsets["compressible"]
     assert slopes["compressible"] > 1.2 * slopes["incompressible"]
+
+
+def test_a_diverging_lyapunov_run_keeps_what_it_computed(case, critical):
+    # dt = 1e-2 s is beyond RK4's stability limit: the run stops with its time and the last good state
+    s = System.from_case(case, 1.01 * critical.mach)
+    res = largest_lyapunov(s, 5.0, 1e-2, interval=0.05)
+    assert res.status == "diverged" and 0.0 < res.stop_time < 5.0
+    assert np.all(np.isfinite(res.final_state))
+    assert res.times.size == res.estimate.size and np.all(res.times < res.stop_time)

@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from distributed import Client
 
 # Response classification thresholds (docs/dynamics.md §5): heuristics, named so that they can be read and changed.
-STATIONARY = 0.01  # largest relative change of the amplitude between the last two tenths of a run
+STATIONARY = 0.01  # largest relative change of the amplitude over the last five tenths of a run (steady)
 PERIODIC_SPREAD = 1e-3  # largest peak-to-peak of one direction's section values over the amplitude
 CHAOTIC_EXPONENT = 0.02  # 1/s; smallest largest-Lyapunov estimate called chaotic (limit cycles: −0.04…0 over 20 s)
 
@@ -66,7 +66,7 @@ def power_spectrum(
     """
     segments = integer("segments", segments, 1, 10_000)
     v, h = _samples(run, output, last)
-    nperseg = v.size // segments if segments > 1 else v.size
+    nperseg = v.size // segments
     if nperseg < 8:
         raise TwbrsInputError(f"segments = {segments} leaves {nperseg} samples per segment; need at least 8")
     f, p = signal.welch(v, fs=1.0 / h, window="hann", nperseg=nperseg, detrend="constant", scaling="density")
@@ -173,7 +173,8 @@ def bifurcation(
         lyapunov = positive("lyapunov", lyapunov, "s")
         for i, (s, r) in enumerate(zip(systems, runs)):
             if r.status == "completed":
-                exponents[i] = largest_lyapunov(s, lyapunov, dt, r.final_state, transient=lyapunov / 4, progress=progress).exponent
+                res = largest_lyapunov(s, lyapunov, dt, r.final_state, transient=lyapunov / 4, progress=progress)
+                exponents[i] = res.exponent if res.status == "completed" else math.nan
     response = [
         classify_response(r, p[d == 1], None if math.isnan(e) else float(e), output)
         for r, p, d, e in zip(runs, points, directions, exponents)
@@ -366,15 +367,18 @@ class LyapunovResult:
 
     Attributes:
         exponent: the estimate over the whole run, 1/s (negative: the attractor is a point; zero: a limit cycle
-            or torus; positive: chaos).
+            or torus; positive: chaos); NaN when the run diverged before an interval was counted.
         times: renormalisation times, s.  estimate: the running estimate at each, 1/s.
-        final_state: the reference trajectory's state at the end (to continue).
+        final_state: the reference trajectory's last good state (to continue).
+        status: "completed" or "diverged".  stop_time: time the run stopped, s.
     """
 
     exponent: float
     times: np.ndarray
     estimate: np.ndarray
     final_state: np.ndarray
+    status: str
+    stop_time: float
 
 
 def largest_lyapunov(
@@ -448,11 +452,14 @@ def largest_lyapunov(
         chunks = tqdm(chunks, unit="interval", desc=f"Lyapunov M={system.mach:.4f}")
     for i in chunks:
         runs = [_core.integrate(a, c, np.ascontiguousarray(z), t, dt, steps, steps, math.inf, quad, cub) for z in (x, y)]
-        for r in runs:
-            if r["status"] == "interrupted":
-                raise KeyboardInterrupt(f"Lyapunov run interrupted at t = {r['stop_time']:.6g} s")
-            if r["status"] != "completed":
-                raise TwbrsInputError(f"the run diverged at t = {r['stop_time']:.6g} s ({r['message']}); no exponent")
+        if any(r["status"] == "interrupted" for r in runs):
+            raise KeyboardInterrupt(f"Lyapunov run interrupted at t = {runs[0]['stop_time']:.6g} s")
+        stopped = [r for r in runs if r["status"] != "completed"]
+        if stopped:
+            # keep what was computed: the estimate so far and the last good reference state
+            k = max(0, i - n_skip)
+            last = float(estimate[k - 1]) if k else math.nan
+            return LyapunovResult(last, times[:k], estimate[:k], np.asarray(x), "diverged", float(stopped[0]["stop_time"]))
         x, y = runs[0]["final_state"], runs[1]["final_state"]
         t = float(runs[0]["final_time"])
         gap = y - x
@@ -469,4 +476,4 @@ def largest_lyapunov(
             scale = size(x)
         d0 = separation * scale
         y = x + gap * (d0 / d)
-    return LyapunovResult(float(estimate[-1]), times, estimate, np.asarray(x))
+    return LyapunovResult(float(estimate[-1]), times, estimate, np.asarray(x), "completed", t)
