@@ -259,8 +259,8 @@ def test_unresolved_counts_are_settled_by_dense_solves(monkeypatch):
     ref = flutter(case)
     counts = ft.rhp_counts
 
-    def unresolved_here_and_there(C, rate, known, off, tol):
-        cnt, ok = counts(C, rate, known, off, tol)
+    def unresolved_here_and_there(C, rate, known, off, tol, basis=None):
+        cnt, ok = counts(C, rate, known, off, tol, basis)
         ok = ok.copy()
         if ok.size > 1:
             ok[[3, 5]] = False  # two grid points below the critical point

@@ -11,6 +11,8 @@ __all__ = [
     "integrate_dop853",
     "integrate_ensemble_dop853",
     "integrate_ensemble_prepared",
+    "rational_det_phase",
+    "rational_newton",
 ]
 
 __version__: str
@@ -222,3 +224,25 @@ def integrate_ensemble_dop853(
 ) -> list[_AdaptiveRun]:
     """`integrate_dop853` for many systems of one state size on `threads` threads (0: all cores), each member with
     its own start (x0s, t0s, h0s, output_nexts, events_afters), output matrix and event rows."""
+
+def rational_newton(
+    c: npt.NDArray[np.float64],
+    rate: npt.NDArray[np.float64],
+    lam: npt.NDArray[np.complex128],
+    x: npt.NDArray[np.complex128],
+    tol: float,
+    max_iter: int = 12,
+    dc: npt.NDArray[np.float64] | None = None,
+    drate: npt.NDArray[np.float64] | None = None,
+) -> tuple[
+    npt.NDArray[np.complex128],
+    npt.NDArray[np.complex128],
+    npt.NDArray[np.bool_],
+    npt.NDArray[np.complex128] | None,
+]: ...
+def rational_det_phase(
+    c: npt.NDArray[np.float64],
+    rate: npt.NDArray[np.float64],
+    entry: npt.NDArray[np.int64],
+    lam: npt.NDArray[np.complex128],
+) -> npt.NDArray[np.float64]: ...

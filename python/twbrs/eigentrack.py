@@ -12,17 +12,51 @@ themselves (docs/flutter.md §3), so a Newton step on T costs an (m + 1)-square 
 one. Mach derivatives: from the bordered Newton matrix, [T, T_λ x; uᴴ, 0] [x'; λ'] = [−T_M x; 0] (the same number
 as yᴴ (dA/dM) x / yᴴ x for A's own left and right eigenvectors), with T_M from a complex-step evaluation of the
 blocks (``MachFamily.blocks(M + ih)``). :func:`rhp_counts` gives the number of eigenvalues of A right of a
-vertical line from the argument principle on det T.
+vertical line from the argument principle on det T. The Newton iterations and the determinant phases run in the
+Rust core (``rust/src/rational.rs``); this module stacks the coefficients and does the bookkeeping.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import _core
 from .system import StateBlocks
 
 #: complex step for dA/dM (the blocks are real-analytic in M)
 STEP = 1e-30
+
+
+#: a direction of the coefficient rows is part of their basis when its singular value exceeds this fraction of
+#: the largest (the Gram matrix resolves singular values down to ≈ 1e-8 of the largest)
+BASIS_CUT = 1e-7
+#: C = W Q must hold to this fraction of ||C|| at every Mach number (else the rows are kept as they are)
+BASIS_RESIDUAL = 1e-12
+
+
+def row_basis(*arrays: np.ndarray) -> np.ndarray | None:
+    """An orthonormal basis Q (w, m²) of the rows of stacked coefficient arrays (B, 2 + 2L, m²) — C and its Mach
+    derivative — each scaled by its own norm (docs/flutter.md §3.5); None where it would not make the rows at
+    least twice shorter. The directions are the eigenvectors of the Gram matrix above ``BASIS_CUT``, refined by
+    one step of subspace iteration (which removes what round-off in the Gram matrix mixed in from the null
+    space); whether C = W Q holds is for :func:`in_basis` to check."""
+    # three Mach numbers (the ends and the middle) span the rows here; in_basis checks them all
+    ends = lambda a: a[[0, a.shape[0] // 2, -1]]  # noqa: E731
+    S = np.concatenate([ends(a).reshape(-1, a.shape[-1]) / max(float(np.linalg.norm(ends(a))), 1e-300) for a in arrays])
+    ev, V = np.linalg.eigh(S.T @ S)
+    keep = ev > BASIS_CUT**2 * ev[-1]
+    if 2 * int(keep.sum()) > S.shape[1]:
+        return None
+    Q, _ = np.linalg.qr(S.T @ (S @ V[:, keep]))
+    return np.ascontiguousarray(Q.T)
+
+
+def in_basis(C: np.ndarray, basis: np.ndarray) -> np.ndarray | None:
+    """The coefficients W (B, 2 + 2L, w) of C (B, 2 + 2L, m²) in the rows of ``basis``, C = W Q, or None where
+    that leaves more than ``BASIS_RESIDUAL`` ||C_b|| at some Mach number b."""
+    W = C @ basis.T
+    res = np.linalg.norm(C - W @ basis, axis=(1, 2))
+    return W if bool(np.all(res <= BASIS_RESIDUAL * np.linalg.norm(C, axis=(1, 2)))) else None
 
 
 class RationalProblem:
@@ -33,14 +67,24 @@ class RationalProblem:
         T_λ(λ) = 2λ I + [0, −1, c_j², −rate_j c_j²] · C
         T_M(λ) = [−1, −λ, −c_j, −λ c_j] · C_M + [0, 0, c_j² rate_j', λ c_j² rate_j'] · C
 
+    With a row basis Q (w, m², :func:`row_basis`), C and C_M are held as their coefficients in it (2 + 2L rows of w
+    entries, C = W Q).
+
     Attributes:
-        C: (2 + 2L, m²).  rate: (L,), 1/s.  dC, drate: their Mach derivatives (None without the complex step).
+        C: (2 + 2L, w).  rate: (L,), 1/s.  dC, drate: their Mach derivatives (None without the complex step).
+        basis: Q (w, m²) or None (then w = m²).
     """
 
     def __init__(
-        self, C: np.ndarray, rate: np.ndarray, m: int, dC: np.ndarray | None = None, drate: np.ndarray | None = None
+        self,
+        C: np.ndarray,
+        rate: np.ndarray,
+        m: int,
+        dC: np.ndarray | None = None,
+        drate: np.ndarray | None = None,
+        basis: np.ndarray | None = None,
     ) -> None:
-        self.C, self.rate, self.m, self.dC, self.drate = C, rate, m, dC, drate
+        self.C, self.rate, self.m, self.dC, self.drate, self.basis = C, rate, m, dC, drate, basis
         self._diag = np.arange(m) * (m + 1)
 
     @classmethod
@@ -49,6 +93,18 @@ class RationalProblem:
         C, rate, dC, drate = stacked(blocks)
         m = blocks.A21.shape[1]
         return cls(C[i], rate[i], m, None if dC is None else dC[i], None if drate is None else drate[i])
+
+    def full(self) -> RationalProblem:
+        """The same problem with the rows as m × m matrices (no basis)."""
+        if self.basis is None:
+            return self
+        dC = None if self.dC is None else self.dC @ self.basis
+        return RationalProblem(self.C @ self.basis, self.rate, self.m, dC, self.drate)
+
+    def with_derivative(self, other: RationalProblem) -> RationalProblem:
+        """This problem's coefficients with the Mach derivatives of ``other`` (in one basis)."""
+        a, b = (self, other) if _same_basis(self.basis, other.basis) else (self.full(), other.full())
+        return RationalProblem(a.C, a.rate, a.m, b.dC, b.drate, a.basis)
 
     def _coef(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = 1.0 / (lam[:, None] + self.rate[None, :])
@@ -65,48 +121,16 @@ class RationalProblem:
         """T(λ) for each λ of ``lam`` (K,), shape (K, m, m)."""
         coef, _ = self._coef(lam)
         out = coef @ self.C
+        if self.basis is not None:
+            out = out @ self.basis
         out[:, self._diag] += (lam * lam)[:, None]
         return out.reshape(-1, self.m, self.m)
-
-    def _dT(self, lam: np.ndarray, c: np.ndarray) -> np.ndarray:
-        L = self.rate.size
-        cd = np.zeros((lam.size, self.C.shape[0]), dtype=complex)
-        cd[:, 1] = -1.0
-        c2 = c * c
-        cd[:, 2 : 2 + L] = c2
-        cd[:, 2 + L :] = -self.rate[None, :] * c2
-        out = cd @ self.C
-        out[:, self._diag] += 2.0 * lam[:, None]
-        return out.reshape(-1, self.m, self.m)
-
-    def dT(self, lam: np.ndarray) -> np.ndarray:
-        """∂T/∂λ, shape (K, m, m)."""
-        return self._dT(lam, 1.0 / (lam[:, None] + self.rate[None, :]))
-
-    def dTdM(self, lam: np.ndarray) -> np.ndarray:
-        """∂T/∂M at fixed λ, shape (K, m, m) (needs the complex-step blocks)."""
-        assert self.dC is not None and self.drate is not None
-        coef, c = self._coef(lam)
-        L = self.rate.size
-        cm = np.zeros_like(coef)
-        c2r = c * c * self.drate[None, :]
-        cm[:, 2 : 2 + L] = c2r
-        cm[:, 2 + L :] = lam[:, None] * c2r
-        return (coef @ self.dC + cm @ self.C).reshape(-1, self.m, self.m)
-
-    def newton(
-        self, lam: np.ndarray, x: np.ndarray, tol: float, max_iter: int = 12
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Newton for K eigenvalues at this Mach number (:func:`batch_newton` with one point)."""
-        lam, x, ok, _ = batch_newton(
-            self.C[None], self.rate[None], np.asarray(lam)[None], np.asarray(x)[None], tol, max_iter
-        )
-        return lam[0], x[0], ok[0]
 
     def newton_derivative(
         self, lam: np.ndarray, x: np.ndarray, tol: float, max_iter: int = 12
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`newton` and dλ/dM at the solution (needs the complex-step blocks)."""
+        """Newton for K eigenvalues at this Mach number (:func:`batch_newton` with one point) and dλ/dM at the
+        solution (needs the complex-step blocks)."""
         assert self.dC is not None and self.drate is not None
         lam, x, ok, d = batch_newton(
             self.C[None],
@@ -116,46 +140,14 @@ class RationalProblem:
             tol,
             max_iter,
             (self.dC[None], self.drate[None]),
+            self.basis,
         )
         assert d is not None
         return lam[0], x[0], ok[0], d[0]
 
 
-def _coefficients(
-    lam: np.ndarray, rate: np.ndarray, n_c: int, coef: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of T and T_λ on the stacked coefficients for λ (B, K): shape (B, 2K, 2 + 2L), and 1/(λ + rate)
-    (``coef``: an earlier result for the same shapes, overwritten)."""
-    B, K = lam.shape
-    L = rate.shape[1]
-    c = 1.0 / (lam[:, :, None] + rate[:, None, :])
-    if coef is None:
-        coef = np.zeros((B, 2 * K, n_c), dtype=complex)
-        coef[:, :K, 0] = -1.0
-        coef[:, K:, 1] = -1.0
-    coef[:, :K, 1] = -lam
-    coef[:, :K, 2 : 2 + L] = -c
-    coef[:, :K, 2 + L :] = -lam[:, :, None] * c
-    c2 = c * c
-    coef[:, K:, 2 : 2 + L] = c2
-    coef[:, K:, 2 + L :] = -rate[:, None, :] * c2
-    return coef, c
-
-
-def _t_and_dt(
-    C: np.ndarray, rate: np.ndarray, lam: np.ndarray, coef: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """T(λ) and T_λ(λ) (B, K, m, m) at K eigenvalues of each of B points, and 1/(λ + rate) (B, K, L)."""
-    B, K = lam.shape
-    m = round(C.shape[2] ** 0.5)
-    coef, c = _coefficients(lam, rate, C.shape[1], coef)
-    RI = np.concatenate([coef.real, coef.imag], axis=1) @ C  # C is real: one real product
-    TT = RI[:, : 2 * K] + 1j * RI[:, 2 * K :]
-    d = np.arange(m) * (m + 1)
-    TT[:, :K, d] += (lam * lam)[:, :, None]
-    TT[:, K:, d] += 2.0 * lam[:, :, None]
-    TT = TT.reshape(B, 2 * K, m, m)
-    return TT[:, :K], TT[:, K:], c
+def _same_basis(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return a is b or (a is not None and b is not None and a.shape == b.shape and bool(np.array_equal(a, b)))
 
 
 def batch_newton(
@@ -166,98 +158,52 @@ def batch_newton(
     tol: float,
     max_iter: int = 12,
     derivative: tuple[np.ndarray, np.ndarray] | None = None,
+    basis: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Newton on the bordered systems [T(λ) x = 0, uᴴx = 1] for K eigenvalues at each of B Mach numbers.
+    """Newton on the bordered systems [T(λ) x = 0, uᴴx = 1] for K eigenvalues at each of B Mach numbers, every
+    branch on its own (Rust core, ``rust/src/rational.rs``; docs/flutter.md §3.2).
 
     Args:
-        C: stacked coefficients (B, 2 + 2L, m²).  rate: (B, L).  lam: starting eigenvalues (B, K).
+        C: stacked coefficients (B, 2 + 2L, m²).  rate: (B, L), 1/s.  lam: starting eigenvalues (B, K), 1/s.
         x: starting vectors (B, K, m).  tol: |Δλ| (1/s) below which, while contracting by 10, an eigenvalue has
             converged (quadratic convergence: λ is then far more accurate than ``tol``).
+        max_iter: iterations before a branch is given up (a singular Newton matrix gives up at once).
         derivative: (dC, drate), the Mach derivatives of C and rate: then dλ/dM is returned as well, from the
-            same bordered matrix: [T, T_λ x; uᴴ, 0] [x'; λ'] = [−T_M x; 0] (T x = 0 and uᴴx = 1 differentiated;
-            the matrix of the last iteration, one step of size ≤ tol from the solution).
+            bordered system [T, T_λ x; uᴴ, 0] [x'; λ'] = [−T_M x; 0] (T x = 0 and uᴴx = 1 differentiated), T_M at
+            the solution, the matrix of the last iteration (one correction of at most ``tol`` from it).
+        basis: the row basis Q (w, m²) in which C and dC are given (shape (B, 2 + 2L, w)), or None.
     Returns:
-        (λ, x, converged, dλ/dM or None), shapes (B, K), (B, K, m), (B, K), (B, K).
+        (λ, x, converged, dλ/dM or None), shapes (B, K), (B, K, m) with unit-norm vectors, (B, K), (B, K).
     """
-    lam = np.asarray(lam, dtype=complex).copy()
-    x = np.asarray(x, dtype=complex)
-    B, K, m = x.shape
-    x = x / np.linalg.norm(x, axis=2)[:, :, None]  # a new array
-    u = x.conj()
-    J = np.zeros((B, K, m + 1, m + 1), dtype=complex)
-    J[:, :, m, :m] = u
-    rhs = np.zeros((B, K, m + 1, 1), dtype=complex)
-    prev = np.full((B, K), np.inf)
-    ok = np.zeros((B, K), dtype=bool)
-    coef, _ = _coefficients(lam, rate, C.shape[1])
-    act: np.ndarray | slice = slice(None)  # the Mach numbers with a branch still converging; the others keep
-    for _ in range(max_iter):  # their last iterate (and Newton matrix)
-        la, xa = lam[act], x[act]
-        T, dT, _ = _t_and_dt(C[act], rate[act], la, coef if isinstance(act, slice) else None)
-        xv = xa[..., None]
-        Ja, ra = J[act], rhs[act]  # views while every point is active, copies after
-        Ja[:, :, :m, :m] = T
-        Ja[:, :, :m, m] = (dT @ xv)[..., 0]
-        ra[:, :, :m] = -(T @ xv)
-        ra[:, :, m, 0] = 1.0 - (u[act] * xa).sum(axis=2)
-        step = np.linalg.solve(Ja, ra)[..., 0]
-        ds = np.abs(step[..., m])
-        done = (ds <= tol) & ((ds <= 0.1 * prev[act]) | (ds <= 1e-4 * tol))
-        if isinstance(act, slice):
-            x, lam, ok, prev = xa + step[..., :m], la + step[..., m], done, ds
-        else:
-            J[act] = Ja
-            x[act] = xa + step[..., :m]
-            lam[act] = la + step[..., m]
-            ok[act], prev[act] = done, ds
-        if ok.all():
-            break
-        if not done.all(axis=1).any():
-            continue  # the same points again
-        act = np.nonzero(~ok.all(axis=1))[0]
-    d = None
-    if derivative is not None:
-        dC, drate = derivative
-        L = rate.shape[1]
-        c = 1.0 / (lam[:, :, None] + rate[:, None, :])
-        row = np.empty((B, K, C.shape[1]), dtype=complex)  # T_M = [−1, −λ, −c, −λc]·dC + [0, 0, c²r', λc²r']·C
-        row[:, :, 0] = -1.0
-        row[:, :, 1] = -lam
-        row[:, :, 2 : 2 + L] = -c
-        row[:, :, 2 + L :] = -lam[:, :, None] * c
-        c2r = c * c * drate[:, None, :]
-        TM = row @ dC + np.concatenate([np.zeros((B, K, 2)), c2r, lam[:, :, None] * c2r], axis=2) @ C
-        rhs[:, :, :m] = -(TM.reshape(B, K, m, m) @ x[..., None])
-        rhs[:, :, m, 0] = 0.0
-        d = np.linalg.solve(J, rhs)[..., m, 0]
-    x = x / np.linalg.norm(x, axis=2)[:, :, None]
-    return lam, x, ok, d
+    dC, drate = derivative if derivative is not None else (None, None)
+    return _core.rational_newton(
+        np.ascontiguousarray(C, dtype=float),
+        np.ascontiguousarray(rate, dtype=float),
+        np.ascontiguousarray(lam, dtype=complex),
+        np.ascontiguousarray(x, dtype=complex),
+        float(tol),
+        int(max_iter),
+        None if dC is None else np.ascontiguousarray(dC, dtype=float),
+        None if drate is None else np.ascontiguousarray(drate, dtype=float),
+        None if basis is None else np.ascontiguousarray(basis, dtype=float),
+    )
 
 
 def stacked(blocks: StateBlocks) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """The stacked coefficients C (B, 2 + 2L, m²) and rates (B, L) of the rational problem at every Mach number
     of a batch of blocks, and for complex (complex-step) blocks their Mach derivatives (else None)."""
     B, L, m, _ = blocks.P.shape
-    mi = blocks.mass_inverse
-    g = blocks.gain[:, :, None, None]
-    GP = g * (mi @ blocks.P)
-    GR = g * (mi @ blocks.R)
-    C = np.concatenate(
-        [
-            blocks.A21.reshape(B, 1, m * m),
-            blocks.A22.reshape(B, 1, m * m),
-            GP.reshape(B, L, m * m),
-            GR.reshape(B, L, m * m),
-        ],
-        axis=1,
-    )
+    mi, g = blocks.mass_inverse, blocks.gain[:, :, None, None]
+    P, R = blocks.P, blocks.R
+    C = np.empty((B, 2 + 2 * L, m * m), dtype=np.result_type(blocks.A21, blocks.A22, P, R, g))
+    C[:, 0] = blocks.A21.reshape(B, m * m)
+    C[:, 1] = blocks.A22.reshape(B, m * m)
+    for rows, X in ((slice(2, 2 + L), P), (slice(2 + L, None), R)):
+        # g_j M_t⁻¹ X_j for every Mach number and lag as one (m × m)·(m × B·L·m) product
+        MX = (mi @ X.transpose(2, 0, 1, 3).reshape(m, -1)).reshape(m, B, L, m).transpose(1, 2, 0, 3)
+        C[:, rows] = (g * MX).reshape(B, L, m * m)
     if np.iscomplexobj(C):
-        return (
-            np.ascontiguousarray(C.real),
-            blocks.rate.real.copy(),
-            np.ascontiguousarray(C.imag / STEP),
-            blocks.rate.imag / STEP,
-        )
+        return C.real.copy(), blocks.rate.real.copy(), C.imag / STEP, blocks.rate.imag / STEP
     return C, blocks.rate, None, None
 
 
@@ -284,12 +230,13 @@ COUNT_ROUNDS = 6
 SUP_SAMPLES = 32
 
 
-def _t_values(C: np.ndarray, rate: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """T(λ) at λ (B, P) for batch entry b of C (B, 2 + 2L, m²), shape (B, P, m, m): one real matrix product
-    with the real and imaginary parts of the coefficient rows stacked (C is real)."""
+def _t_values(C: np.ndarray, rate: np.ndarray, lam: np.ndarray, basis: np.ndarray | None) -> np.ndarray:
+    """T(λ) at λ (B, P) for batch entry b of C (B, 2 + 2L, w) in the rows of ``basis`` (w = m² without one),
+    shape (B, P, m, m): one real matrix product with the real and imaginary parts of the coefficient rows stacked
+    (C is real)."""
     B, P = lam.shape
     L = rate.shape[1]
-    m = round(C.shape[2] ** 0.5)
+    m = round((C.shape[2] if basis is None else basis.shape[1]) ** 0.5)
     c = 1.0 / (lam[:, :, None] + rate[:, None, :])
     lc = lam[:, :, None] * c
     coef = np.empty((B, 2, P, 2 + 2 * L))
@@ -301,17 +248,29 @@ def _t_values(C: np.ndarray, rate: np.ndarray, lam: np.ndarray) -> np.ndarray:
     coef[:, 1, :, 2 : 2 + L] = -c.imag
     coef[:, 0, :, 2 + L :] = -lc.real
     coef[:, 1, :, 2 + L :] = -lc.imag
-    TT = (coef.reshape(B, 2 * P, -1) @ C).reshape(B, 2, P, m, m)
+    TT = coef.reshape(B, 2 * P, -1) @ C
+    TT = (TT if basis is None else TT @ basis).reshape(B, 2, P, m, m)
     T = TT[:, 0] + 1j * TT[:, 1]
     T[:, :, np.arange(m), np.arange(m)] += (lam * lam)[:, :, None]
     return T
 
 
-def _phase(C: np.ndarray, rate: np.ndarray, lam: np.ndarray, zeros: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """arg det T(λ) − Σ_k weight_k arg(λ − z_k) at λ (B, P) (mod 2π): the phase of det T with the known zeros z
-    (B, Z) divided out, which is smooth near them."""
-    sign, _ = np.linalg.slogdet(_t_values(C, rate, lam))
-    return np.angle(sign) - (weight[:, None, :] * np.angle(lam[:, :, None] - zeros[:, None, :])).sum(axis=2)
+def _phase(
+    C: np.ndarray,
+    rate: np.ndarray,
+    entry: np.ndarray,
+    lam: np.ndarray,
+    zeros: np.ndarray,
+    weight: np.ndarray,
+    basis: np.ndarray | None,
+) -> np.ndarray:
+    """arg det T(λ) − Σ_k weight_k arg(λ − z_k) at λ (Q, P) (mod 2π), row q at batch entry ``entry[q]``: the phase
+    of det T with the known zeros z (Q, Z) divided out, which is smooth near them (det T's phase from the LU
+    factors in the Rust core)."""
+    det = _core.rational_det_phase(
+        C, rate, np.ascontiguousarray(entry, dtype=np.int64), np.ascontiguousarray(lam), basis
+    )
+    return det - (weight[:, None, :] * np.angle(lam[:, :, None] - zeros[:, None, :])).sum(axis=2)
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
@@ -319,7 +278,7 @@ def _wrap(x: np.ndarray) -> np.ndarray:
 
 
 def rhp_counts(
-    C: np.ndarray, rate: np.ndarray, known: np.ndarray, off: float, tol: float
+    C: np.ndarray, rate: np.ndarray, known: np.ndarray, off: float, tol: float, basis: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The number of eigenvalues of A with Re λ > off at each of B Mach numbers, from the argument principle on
     det T (docs/flutter.md §3.4), without an eigen-solve of A.
@@ -344,13 +303,15 @@ def rhp_counts(
         C: stacked coefficients (B, 2 + 2L, m²).  rate: (B, L).  known: zeros of det T (B, K) in the upper
             half-plane or on the real axis (their conjugates are implied), nan for none.
         off: the line Re λ = off (1/s).  tol: two known zeros closer than this are one.
+        basis: the row basis Q (w, m²) in which C is given (B, 2 + 2L, w), or None. Q's rows are orthonormal,
+            so the norms below are those of the rows' coefficients.
 
     Returns:
         (counts (B,) int, resolved (B,) bool): where ``resolved`` is false (a phase step that subdivision did not
         resolve, a count that is not an integer) the count is not to be trusted.
     """
-    B, _, m2 = C.shape
-    m = round(m2**0.5)
+    B = C.shape[0]
+    m = round((C.shape[2] if basis is None else basis.shape[1]) ** 0.5)
     L = rate.shape[1]
     # the known zeros with their conjugates, each distinct zero once
     up = np.where(np.isfinite(known), known, np.nan + 0j)
@@ -381,7 +342,8 @@ def rhp_counts(
         ],
         axis=1,
     )
-    ph = _phase(C, rate, off + 1j * w, zeros, weight)
+    C, rate = np.ascontiguousarray(C, dtype=float), np.ascontiguousarray(rate, dtype=float)
+    ph = _phase(C, rate, np.arange(B), off + 1j * w, zeros, weight, basis)
     step = _wrap(np.diff(ph, axis=1))
     big = np.abs(step) > PHASE_STEP
     turn = np.where(big, 0.0, step).sum(axis=1)
@@ -393,7 +355,7 @@ def rhp_counts(
         if bi.size == 0:
             break
         sub = lo_w[:, None] + (hi_w - lo_w)[:, None] * t[None, :]  # (Q, 9)
-        st = _wrap(np.diff(_phase_at(C, rate, bi, off + 1j * sub, zeros, weight), axis=1))  # (Q, 8)
+        st = _wrap(np.diff(_phase(C, rate, bi, off + 1j * sub, zeros[bi], weight[bi], basis), axis=1))  # (Q, 8)
         ok = np.abs(st) <= PHASE_STEP
         if k == COUNT_ROUNDS - 1:
             # a single zero next to the segment turns the phase by less than π across a step; more is unresolved
@@ -407,16 +369,9 @@ def rhp_counts(
     top = off + 1j * omega
     turn += (weight * np.angle((top[:, None] - zeros) / (off - zeros + 0j))).sum(axis=1)
     # the half circle: eigenvalues of T/λ² at its upper end, all within ½ of 1
-    mu = np.linalg.eigvals(_t_values(C, rate, top[:, None])[:, 0] / (top * top)[:, None, None])
+    mu = np.linalg.eigvals(_t_values(C, rate, top[:, None], basis)[:, 0] / (top * top)[:, None, None])
     resolved &= np.all(np.abs(mu - 1.0) < 1.0, axis=1)
     n = m - (turn - np.angle(mu).sum(axis=1)) / np.pi
     counts = np.round(n).astype(int)
     resolved &= np.abs(n - counts) < 0.1
     return counts, resolved
-
-
-def _phase_at(
-    C: np.ndarray, rate: np.ndarray, b: np.ndarray, lam: np.ndarray, zeros: np.ndarray, weight: np.ndarray
-) -> np.ndarray:
-    """:func:`_phase` at λ (Q, P) of batch entries b (Q,) (each row its own entry)."""
-    return _phase(C[b], rate[b], lam, zeros[b], weight[b])

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._blas import one_thread
 from ._checks import TwbrsInputError, choice, in_range, integer
 from .aero.indicial import MAX_MACH, check_frequency_band, sources
 from .case import Case, as_case
@@ -130,12 +131,10 @@ def flutter(
             incompressible one (4m = 28 states, where a dense solve costs 0.07 ms and the dense method is the
             faster, docs/performance.md).
     """
-    from threadpoolctl import threadpool_limits
-
     case = as_case(case)
     method = choice("method", method, METHODS)
     # The eigenproblems are small: threaded BLAS only adds contention (docs/performance.md).
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         builder = SystemBuilder(case)
         lo, hi = mach_range if mach_range is not None else default_mach_range(case)
         lo = in_range("mach_range lower end", lo, 0.0, builder.max_mach, lo_open=True)

@@ -25,7 +25,9 @@ from .eigentrack import (
     STEP,
     RationalProblem,
     batch_newton,
+    in_basis,
     rhp_counts,
+    row_basis,
     stacked,
     static_determinants,
 )
@@ -82,11 +84,19 @@ class Tracker:
         self.tol = 1e-7 * scale
         self.scale = scale
         self.newton_steps = 0
-        # the rational problem at every grid point, from one vectorised evaluation
+        # the rational problem at every grid point, from one vectorised evaluation, in the rows' own basis where
+        # they have one (docs/flutter.md §3.5)
         self.grid = grid
         C, rate, dC, drate = stacked(family.blocks(grid + 1j * STEP))
         assert dC is not None and drate is not None
-        self.C, self.rate, self.dC, self.drate = C, rate, dC, drate
+        basis = row_basis(C, dC)
+        W = None if basis is None else in_basis(C, basis)
+        dW = None if basis is None or W is None else in_basis(dC, basis)
+        if W is not None and dW is not None:
+            C, dC = W, dW
+        else:
+            basis = None
+        self.C, self.rate, self.dC, self.drate, self.basis = C, rate, dC, drate, basis
         self.index = {float(M): i for i, M in enumerate(grid)}
         self.m = family.m
 
@@ -107,7 +117,9 @@ class Tracker:
         allidx = np.concatenate(idx)
         pred, x0 = np.concatenate(preds), np.concatenate(x0s)
         C, rate = self.C[allidx], self.rate[allidx]
-        lam, x, ok, d = batch_newton(C, rate, pred, x0, self.tol, 12, (self.dC[allidx], self.drate[allidx]))
+        lam, x, ok, d = batch_newton(
+            C, rate, pred, x0, self.tol, 12, (self.dC[allidx], self.drate[allidx]), self.basis
+        )
         assert d is not None
         self.newton_steps += 1
         lam = np.where(lam.imag < -1e-9 * self.scale, lam.conj(), lam)
@@ -129,15 +141,17 @@ class Tracker:
         return out
 
     def problem(self, mach: float, exact: bool = False) -> RationalProblem:
-        """T at ``mach`` with its Mach derivative (complex step on the table)."""
+        """T at ``mach`` with its Mach derivative (complex step on the table); at a grid point in the rows' basis,
+        elsewhere with the full rows (for one Mach number, finding its coefficients in the basis and checking them
+        costs more than the basis saves)."""
         i = None if exact else self.index.get(mach)
         if i is not None:
-            p = RationalProblem(self.C[i], self.rate[i], self.m, self.dC[i], self.drate[i])
+            p = RationalProblem(self.C[i], self.rate[i], self.m, self.dC[i], self.drate[i], self.basis)
         else:
             p = RationalProblem.from_blocks(self.family.blocks(mach + 1j * STEP))
         if exact:
             e = RationalProblem.from_blocks(self.family.blocks(mach, exact=True))
-            p = RationalProblem(e.C, e.rate, e.m, p.dC, p.drate)
+            p = e.with_derivative(p)
         return p
 
     def start(self, mach: float, lam: np.ndarray) -> Point:
@@ -393,7 +407,7 @@ def _tracking(
     need = [i for i in range(n_points - 1) if machs[i] < crit] + [n_points - 1]
     cnt, ok = np.zeros(n_points, dtype=int), np.zeros(n_points, dtype=bool)
     cnt[need], ok[need] = rhp_counts(
-        tr.C[need], tr.rate[need], np.array([grid[i].lam for i in need]), off, 1e-7 * scale
+        tr.C[need], tr.rate[need], np.array([grid[i].lam for i in need]), off, 1e-7 * scale, tr.basis
     )
     if not ok[-1] or cnt[-1] != int(np.count_nonzero(ev_hi.real > off)):
         raise TrackingFailed(f"argument-principle count {cnt[-1]} at M = {machs[-1]:.4g} against the dense spectrum")
@@ -464,7 +478,7 @@ def _untracked_check(tr, grid, machs, cnt, ok, flut, div, dense, off, tolerance)
             Mc = max(crit - BELOW_CRITICAL * h, 0.5 * (crit + float(machs[j])))
             here = tr.advance(grid[j], Mc)[-1]
             prob = tr.problem(Mc)
-            c, o = rhp_counts(prob.C[None], prob.rate[None], here.lam[None], off, 1e-7 * scale)
+            c, o = rhp_counts(prob.C[None], prob.rate[None], here.lam[None], off, 1e-7 * scale, prob.basis)
             if o[0] and c[0] == 0:
                 return flut
             resolved, at_m, ev, lam, prev = bool(o[0]), Mc, dense(float(Mc)), here.lam, grid[j]
@@ -615,9 +629,9 @@ def _real_root(tr: Tracker, div: float, machs: np.ndarray) -> list[tuple[float, 
         return []
     C, rate = tr.C[idx], tr.rate[idx]
     lam0 = np.zeros((idx.size, 1), dtype=complex)
-    T = np.array([RationalProblem(C[j], rate[j], tr.m).T(lam0[j]) for j in range(idx.size)])[:, 0]
+    T = np.array([RationalProblem(C[j], rate[j], tr.m, basis=tr.basis).T(lam0[j]) for j in range(idx.size)])[:, 0]
     x0 = np.linalg.svd(T)[2][:, -1, :].conj()[:, None, :]
-    lam, _, ok, _ = batch_newton(C, rate, lam0, x0, tr.tol)
+    lam, _, ok, _ = batch_newton(C, rate, lam0, x0, tr.tol, basis=tr.basis)
     return [
         (float(machs[i]), float(lam[j, 0].real))
         for j, i in enumerate(idx)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._blas import one_thread
 from ._checks import TwbrsInputError, in_range
 from .aero.indicial import MAX_MACH, indicial_set
 from .aero.lift_slope import lift_curve_slope
@@ -270,9 +271,7 @@ class System:
 
 def eigenvalues(a: np.ndarray) -> np.ndarray:
     """Eigenvalues of the square matrix ``a`` with BLAS limited to one thread (threadpoolctl)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         return np.linalg.eigvals(a)
 
 

@@ -14,6 +14,7 @@ pub mod kernels;
 pub mod lyapunov;
 pub mod matrix;
 pub mod nonlinear;
+pub mod rational;
 pub mod system;
 pub mod tangent;
 pub mod tiny;

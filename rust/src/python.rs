@@ -39,6 +39,7 @@ type Array<'py> = PyReadonlyArrayDyn<'py, f64>;
 
 mod dop853;
 mod parallel;
+mod rational;
 
 /// Shape text of an array, e.g. `(3, 4)` or `(5,)`.
 fn shape_text(shape: &[usize]) -> String {
@@ -57,7 +58,7 @@ fn shape_text(shape: &[usize]) -> String {
 
 /// The values in row-major order (borrowed when C-contiguous, else copied). `as_slice` alone is not enough: it
 /// also accepts Fortran-ordered arrays, whose memory is column-major.
-fn values<'a>(a: &'a Array<'_>) -> Cow<'a, [f64]> {
+fn values<'a, T: numpy::Element + Copy>(a: &'a PyReadonlyArrayDyn<'_, T>) -> Cow<'a, [T]> {
     if a.is_c_contiguous() {
         if let Ok(s) = a.as_slice() {
             return Cow::Borrowed(s);
@@ -661,6 +662,7 @@ fn twbrs_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPreparedSystem>()?;
     m.add_function(wrap_pyfunction!(integrate_ensemble_prepared, m)?)?;
     dop853::register(m)?;
+    rational::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

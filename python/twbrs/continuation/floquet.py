@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._blas import one_thread
+
 #: The trivial multiplier is looked for within this distance of 1
 TRIVIAL_WINDOW = 1e-2
 
@@ -111,9 +113,8 @@ def analyse(
     e^{±iωT} — are the trivial ones).  ``neutral_fraction``: the family's function of the Floquet vectors.
     """
     import scipy.linalg
-    from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         mu, vec = scipy.linalg.eig(monodromy)
     order = np.argsort(-np.abs(mu), kind="stable")
     mu, vec = mu[order], vec[:, order]

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .._blas import one_thread
 from .._checks import TwbrsInputError, fmt
 from .fields import Family, Problem
 
@@ -93,9 +94,8 @@ class HopfPoint:
 
 def _eig(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     import scipy.linalg
-    from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         return scipy.linalg.eig(a, left=True, right=True)
 
 
