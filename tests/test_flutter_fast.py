@@ -222,6 +222,103 @@ def test_right_half_plane_counts_match_the_dense_spectra(name):
     assert max(dense) > 0  # the check sees an unstable point
     bare, ok = rhp_counts(C, rate, np.full((machs.size, 1), np.nan + 0j), 1e-9 * scale, 1e-7 * scale)
     assert (bare[ok] >= np.array(dense)[ok]).all()
+    # the same counts from the coefficients in the rows' own basis (docs/flutter.md §3.5)
+    from twbrs.eigentrack import in_basis, row_basis
+
+    Q = row_basis(C)
+    W = in_basis(C, Q)
+    assert W is not None and W.shape[2] < C.shape[2]
+    counts_w, ok_w = rhp_counts(W, rate, np.array(known), 1e-9 * scale, 1e-7 * scale, Q)
+    assert ok_w.all() and counts_w.tolist() == dense
+
+
+def _rational_at(name, M):
+    """(stacked C, rate, dC, drate) at Mach M (complex step) and the dense eigenvalues of A there."""
+    from twbrs.eigentrack import STEP, stacked
+
+    b = SystemBuilder(cases.load(name))
+    lo, hi = default_mach_range(b.case)
+    fam = b.family(lo, hi)
+    C, rate, dC, drate = stacked(fam.blocks(np.array([M]) + 1j * STEP))
+    return b, fam, (C, rate, dC, drate)
+
+
+@pytest.mark.parametrize("name", ["goland", "barmby-13"])
+def test_newton_in_the_core_lands_on_dense_eigenvalues_with_their_mach_derivative(name):
+    # the Rust Newton on T (docs/flutter.md §3.2) against numpy's dense eigenvalues of A: the eigenvalues to 1e-10
+    # of the largest frequency, dλ/dM against a central difference of the dense eigenvalues (h = 1e-5, error
+    # O(h²) ≈ 1e-8 relative); with and without the row basis (§3.5)
+    from twbrs.eigentrack import RationalProblem, batch_newton, in_basis, row_basis
+
+    M, h = 0.4, 1e-5
+    b, fam, (C, rate, dC, drate) = _rational_at(name, M)
+    scale = float(b.modes.omega.max())
+
+    def dense(mach):
+        return np.linalg.eigvals(fam.state_matrix(mach))
+
+    ev = dense(M)
+    targets = np.array([ev[np.argmin(np.abs(ev - 1j * w))] for w in b.modes.omega])
+    start = targets + 1e-3 * scale * (1 - 1j)
+    T = RationalProblem(C[0], rate[0], b.modes.omega.size).T(start)
+    x0 = np.linalg.svd(T)[2][:, -1, :].conj()
+    Q = row_basis(C, dC)
+    W, dW = in_basis(C, Q), in_basis(dC, Q)
+    runs = [
+        batch_newton(C, rate, start[None], x0[None], 1e-7 * scale, 20, (dC, drate)),
+        batch_newton(W, rate, start[None], x0[None], 1e-7 * scale, 20, (dW, drate), Q),
+    ]
+    up, down = dense(M + h), dense(M - h)
+    for lam, x, ok, d in runs:
+        assert ok.all()
+        assert np.abs(lam[0] - targets).max() < 1e-10 * scale
+        assert np.allclose(np.linalg.norm(x[0], axis=1), 1.0)
+        fd = np.array([(up[np.argmin(np.abs(up - t))] - down[np.argmin(np.abs(down - t))]) / (2 * h) for t in targets])
+        assert np.abs(d[0] - fd).max() < 1e-6 * np.abs(fd).max()
+    assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-10 * scale
+
+
+def test_row_basis_holds_the_rows_or_is_refused():
+    # docs/flutter.md §3.5: the stacked rows of goland's C and C_M over its Mach range in 5 directions, to round-off;
+    # rows that span every direction give no basis; a row outside the basis is refused by in_basis
+    from twbrs.eigentrack import STEP, in_basis, row_basis, stacked
+
+    b = SystemBuilder(cases.load("goland"))
+    lo, hi = default_mach_range(b.case)
+    C, _, dC, _ = stacked(b.family(lo, hi).blocks(np.linspace(lo, hi, 41) + 1j * STEP))
+    Q = row_basis(C, dC)
+    assert Q.shape == (5, 49)
+    assert np.allclose(Q @ Q.T, np.eye(5), atol=1e-14)
+    for A in (C, dC):
+        W = in_basis(A, Q)
+        assert W is not None
+        assert (np.linalg.norm(A - W @ Q, axis=(1, 2)) / np.linalg.norm(A, axis=(1, 2))).max() < 1e-14
+    rng = np.random.default_rng(5)
+    assert row_basis(rng.standard_normal((3, 50, 49))) is None
+    other = C.copy()
+    other[7, 3] += 1e-6 * np.linalg.norm(C[7]) * rng.standard_normal(49)
+    assert in_basis(other, Q) is None
+
+
+def test_the_core_refuses_bad_rational_input():
+    from twbrs import _core
+
+    C, rate = np.zeros((2, 6, 4)), np.ones((2, 2))
+    lam, x = np.zeros((2, 1), complex), np.ones((2, 1, 2), complex)
+    with pytest.raises(ValueError, match="tol"):
+        _core.rational_newton(C, rate, lam, x, 0.0)
+    with pytest.raises(ValueError, match="max_iter"):
+        _core.rational_newton(C, rate, lam, x, 1e-8, 0)
+    with pytest.raises(ValueError, match="C must have shape"):
+        _core.rational_newton(np.zeros((2, 5, 4)), rate, lam, x, 1e-8)
+    with pytest.raises(ValueError, match="lam, x"):
+        _core.rational_newton(C, rate, lam, np.ones((2, 1, 3), complex), 1e-8)
+    with pytest.raises(ValueError, match="dc"):
+        _core.rational_newton(C, rate, lam, x, 1e-8, 12, None, rate)
+    with pytest.raises(ValueError, match="entry"):
+        _core.rational_det_phase(C, rate, np.array([2]), np.zeros((1, 3), complex))
+    with pytest.raises(ValueError, match="basis"):
+        _core.rational_det_phase(C, rate, np.array([0]), np.zeros((1, 3), complex), np.zeros((4, 5)))
 
 
 @pytest.mark.parametrize("name, over", [("goland", {}), ("goland", {"model.indicial": "paper"}), ("barmby-13", {})])

@@ -571,21 +571,26 @@ def test_import_is_lazy_and_every_public_name_works():
 
 
 def test_blas_threads_are_limited_for_eigenvalues(monkeypatch):
+    # BLAS runs on one thread during the dense eigen-solve (twbrs._blas), and as before once it is done
     import threadpoolctl
 
-    calls = []
-    real = threadpoolctl.threadpool_limits
+    def blas_threads():
+        return {i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
 
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("limits", args[0] if args else None))
-        return real(*args, **kwargs)
+    before, seen = blas_threads(), []
+    real = np.linalg.eigvals
 
-    monkeypatch.setattr(threadpoolctl, "threadpool_limits", spy)
+    def spy(a):
+        seen.append(blas_threads())
+        return real(a)
+
+    monkeypatch.setattr(np.linalg, "eigvals", spy)
     s = System.from_case(cases.load("goland"), 0.3)
     default_time_step(s)
-    assert calls == [1]
+    assert seen == [{1}]
     s.eigenvalues()
-    assert calls == [1]  # computed once per A
+    assert len(seen) == 1  # computed once per A
+    assert blas_threads() == before
 
 
 def test_a_long_run_prints_its_cost(capsys, monkeypatch):
@@ -593,3 +598,19 @@ def test_a_long_run_prints_its_cost(capsys, monkeypatch):
     monkeypatch.setattr(run_module, "LONG_RUN", 0.0)  # every run counts as long
     code, _, err = run(capsys, "simulate", "goland", "--mach", "0.3", "--t-end", "0.5")
     assert code == 0 and "steps of dt" in err and "estimated" in err
+
+
+def test_one_blas_thread_also_for_a_blas_loaded_later():
+    # the controller is kept per process, and made again once scipy.linalg (its own OpenBLAS) is imported
+    code = (
+        "import numpy, threadpoolctl\n"
+        "from twbrs._blas import one_thread\n"
+        "with one_thread(): pass\n"
+        "import scipy.linalg\n"
+        "with one_thread():\n"
+        "    inside = sorted(i['num_threads'] for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas')\n"
+        "print(len(inside), set(inside))\n"
+    )
+    out = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=120)
+    n, threads = out.stdout.split(maxsplit=1)
+    assert int(n) >= 1 and threads.strip() == "{1}", out.stderr

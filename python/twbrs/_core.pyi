@@ -234,6 +234,7 @@ def rational_newton(
     max_iter: int = 12,
     dc: npt.NDArray[np.float64] | None = None,
     drate: npt.NDArray[np.float64] | None = None,
+    basis: npt.NDArray[np.float64] | None = None,
 ) -> tuple[
     npt.NDArray[np.complex128],
     npt.NDArray[np.complex128],
@@ -245,4 +246,5 @@ def rational_det_phase(
     rate: npt.NDArray[np.float64],
     entry: npt.NDArray[np.int64],
     lam: npt.NDArray[np.complex128],
+    basis: npt.NDArray[np.float64] | None = None,
 ) -> npt.NDArray[np.float64]: ...

@@ -41,8 +41,8 @@ def row_basis(*arrays: np.ndarray) -> np.ndarray | None:
     one step of subspace iteration (which removes what round-off in the Gram matrix mixed in from the null
     space); whether C = W Q holds is for :func:`in_basis` to check."""
     # three Mach numbers (the ends and the middle) span the rows here; in_basis checks them all
-    ends = lambda a: a[[0, a.shape[0] // 2, -1]]  # noqa: E731
-    S = np.concatenate([ends(a).reshape(-1, a.shape[-1]) / max(float(np.linalg.norm(ends(a))), 1e-300) for a in arrays])
+    rows = [a[[0, a.shape[0] // 2, -1]].reshape(-1, a.shape[-1]) for a in arrays]
+    S = np.concatenate([r / max(float(np.linalg.norm(r)), 1e-300) for r in rows])
     ev, V = np.linalg.eigh(S.T @ S)
     keep = ev > BASIS_CUT**2 * ev[-1]
     if 2 * int(keep.sum()) > S.shape[1]:

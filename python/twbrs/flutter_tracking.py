@@ -117,9 +117,7 @@ class Tracker:
         allidx = np.concatenate(idx)
         pred, x0 = np.concatenate(preds), np.concatenate(x0s)
         C, rate = self.C[allidx], self.rate[allidx]
-        lam, x, ok, d = batch_newton(
-            C, rate, pred, x0, self.tol, 12, (self.dC[allidx], self.drate[allidx]), self.basis
-        )
+        lam, x, ok, d = batch_newton(C, rate, pred, x0, self.tol, 12, (self.dC[allidx], self.drate[allidx]), self.basis)
         assert d is not None
         self.newton_steps += 1
         lam = np.where(lam.imag < -1e-9 * self.scale, lam.conj(), lam)

@@ -169,8 +169,14 @@ class ThinWalledBeam:
         return (free,) * 5 + (polynomial_basis(n, 2) if self.warping_restraint else free,)
 
     def _sample(self, xi: np.ndarray, derivatives: int) -> list[list[np.ndarray]]:
-        """out[f][d]: d-th z-derivative of field f's trial functions at ξ, shape (len(xi), N)."""
-        return [sample_basis(basis, xi, self.length, derivatives) for basis in self.bases]
+        """out[f][d]: d-th z-derivative of field f's trial functions at ξ, shape (len(xi), N) (each distinct basis
+        sampled once: five fields share one)."""
+        bases = self.bases
+        sampled: dict[int, list[np.ndarray]] = {}
+        for basis in bases:
+            if id(basis) not in sampled:
+                sampled[id(basis)] = sample_basis(basis, xi, self.length, derivatives)
+        return [sampled[id(basis)] for basis in bases]
 
     def _operator(self, samples: list[list[np.ndarray]], terms: tuple, rows: int) -> np.ndarray:
         """Map η (6N) → the ``rows`` generalised variables at each point: shape (n_z, rows, 6N)."""

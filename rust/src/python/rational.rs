@@ -38,18 +38,23 @@ fn batch_shape(
             [_, _, w] => (w, square(w)),
             _ => (0, None),
         },
-        Some(&[w, m2]) => (w, square(m2)),
-        Some(other) => return Err(CoreError::shape("basis", "(w, m²)", shape_text(other))),
+        Some(&[w, m2]) if w > 0 && square(m2).is_some() => (w, square(m2)),
+        Some(other) => {
+            return Err(CoreError::shape(
+                "basis",
+                "(w, m²) with w >= 1",
+                shape_text(other),
+            ))
+        }
     };
     match (c.shape(), m) {
         (&[cb, rows, w], Some(m)) if cb == b && rows == 2 + 2 * l && w == width => Ok((b, l, m)),
         (other, _) => Err(CoreError::shape(
             "C",
-            format!(
-                "({b}, {}, {})",
-                2 + 2 * l,
-                if basis.is_some() { "w" } else { "m²" }
-            ),
+            match basis {
+                Some(_) => format!("({b}, {}, {width}) (rows in the basis)", 2 + 2 * l),
+                None => format!("({b}, {}, m²)", 2 + 2 * l),
+            },
             shape_text(other),
         )),
     }
