@@ -601,12 +601,13 @@ def test_a_long_run_prints_its_cost(capsys, monkeypatch):
 
 
 def test_one_blas_thread_also_for_a_blas_loaded_later():
-    # the controller is kept per process, and made again once scipy.linalg (its own OpenBLAS) is imported
+    # the controller is kept, and made again when modules were imported since: scipy.special brings scipy's own
+    # OpenBLAS without scipy.linalg
     code = (
         "import numpy, threadpoolctl\n"
         "from twbrs._blas import one_thread\n"
         "with one_thread(): pass\n"
-        "import scipy.linalg\n"
+        "import scipy.special\n"
         "with one_thread():\n"
         "    inside = sorted(i['num_threads'] for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas')\n"
         "print(len(inside), set(inside))\n"

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import sys
 from contextlib import AbstractContextManager
-from functools import cache
+from functools import lru_cache
 from typing import Any
 
 
-@cache
-def _controller(scipy_linalg_loaded: bool) -> Any:
+@lru_cache(maxsize=1)
+def _controller(n_modules: int) -> Any:
     from threadpoolctl import ThreadpoolController
 
     return ThreadpoolController()
@@ -18,5 +18,7 @@ def _controller(scipy_linalg_loaded: bool) -> Any:
 
 def one_thread() -> AbstractContextManager[Any]:
     """A context manager that limits every loaded BLAS to one thread. The controller that finds the libraries is
-    made once per process, and once more after ``scipy.linalg`` (which loads its own OpenBLAS) is imported."""
-    return _controller("scipy.linalg" in sys.modules).limit(limits=1, user_api="blas")
+    kept, and made again whenever modules were imported since it was made (a BLAS comes with an extension module:
+    numpy's, scipy's own OpenBLAS with scipy.linalg, scipy.special or scipy.fft, or any other), so in a long run it
+    is made a few times at the start and then reused."""
+    return _controller(len(sys.modules)).limit(limits=1, user_api="blas")

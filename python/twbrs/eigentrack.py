@@ -9,7 +9,7 @@ states and θ̇ = λθ leaves, for every eigenvalue λ ≠ −rate_j of A, the m
 
 (blocks of ``system.StateBlocks``). Its solutions are exactly the eigenvalues of A other than the lag rates
 themselves (docs/flutter.md §3), so a Newton step on T costs an (m + 1)-square solve instead of an n-square
-one. Mach derivatives: from the bordered Newton matrix, [T, T_λ x; uᴴ, 0] [x'; λ'] = [−T_M x; 0] (the same number
+one. Mach derivatives: from the bordered Newton matrix, [T, T_λ x; x₀ᴴ, 0] [x'; λ'] = [−T_M x; 0] (the same number
 as yᴴ (dA/dM) x / yᴴ x for A's own left and right eigenvectors), with T_M from a complex-step evaluation of the
 blocks (``MachFamily.blocks(M + ih)``). :func:`rhp_counts` gives the number of eigenvalues of A right of a
 vertical line from the argument principle on det T. The Newton iterations and the determinant phases run in the
@@ -30,8 +30,9 @@ STEP = 1e-30
 #: a direction of the coefficient rows is part of their basis when its singular value exceeds this fraction of
 #: the largest (the Gram matrix resolves singular values down to ≈ 1e-8 of the largest)
 BASIS_CUT = 1e-7
-#: C = W Q must hold to this fraction of ||C|| at every Mach number (else the rows are kept as they are)
-BASIS_RESIDUAL = 1e-12
+#: C = W Q must hold to this fraction of ||C|| at every Mach number (else the rows are kept as they are): a few
+#: hundred times the round-off of the rows themselves (docs/flutter.md §3.5)
+BASIS_RESIDUAL = 1e-14
 
 
 def row_basis(*arrays: np.ndarray) -> np.ndarray | None:
@@ -60,7 +61,7 @@ def in_basis(C: np.ndarray, basis: np.ndarray) -> np.ndarray | None:
 
 
 class RationalProblem:
-    """T(λ) and its derivatives at one Mach number, all as one matrix product with the stacked coefficients
+    """T(λ) and its derivatives at one Mach number, each as one matrix product with the stacked coefficients
 
         C = [A21; A22; GP_1 … GP_L; GR_1 … GR_L]  (2 + 2L rows of m² entries):
         T(λ)   = λ² I + [−1, −λ, −c_j, −λ c_j] · C,                       c_j = 1 / (λ + rate_j)
@@ -68,7 +69,7 @@ class RationalProblem:
         T_M(λ) = [−1, −λ, −c_j, −λ c_j] · C_M + [0, 0, c_j² rate_j', λ c_j² rate_j'] · C
 
     With a row basis Q (w, m², :func:`row_basis`), C and C_M are held as their coefficients in it (2 + 2L rows of w
-    entries, C = W Q).
+    entries, C = W Q), and each product is followed by one with Q.
 
     Attributes:
         C: (2 + 2L, w).  rate: (L,), 1/s.  dC, drate: their Mach derivatives (None without the complex step).
@@ -160,7 +161,8 @@ def batch_newton(
     derivative: tuple[np.ndarray, np.ndarray] | None = None,
     basis: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Newton on the bordered systems [T(λ) x = 0, uᴴx = 1] for K eigenvalues at each of B Mach numbers, every
+    """Newton on the bordered systems [T(λ) x = 0, x₀ᴴx = 1] (x₀ the normalised starting vector) for K eigenvalues
+    at each of B Mach numbers, every
     branch on its own (Rust core, ``rust/src/rational.rs``; docs/flutter.md §3.2).
 
     Args:
@@ -169,7 +171,7 @@ def batch_newton(
             converged (quadratic convergence: λ is then far more accurate than ``tol``).
         max_iter: iterations before a branch is given up (a singular Newton matrix gives up at once).
         derivative: (dC, drate), the Mach derivatives of C and rate: then dλ/dM is returned as well, from the
-            bordered system [T, T_λ x; uᴴ, 0] [x'; λ'] = [−T_M x; 0] (T x = 0 and uᴴx = 1 differentiated), T_M at
+            bordered system [T, T_λ x; x₀ᴴ, 0] [x'; λ'] = [−T_M x; 0] (T x = 0 and x₀ᴴx = 1 differentiated), T_M at
             the solution, the matrix of the last iteration (one correction of at most ``tol`` from it).
         basis: the row basis Q (w, m²) in which C and dC are given (shape (B, 2 + 2L, w)), or None.
     Returns:
@@ -372,6 +374,6 @@ def rhp_counts(
     mu = np.linalg.eigvals(_t_values(C, rate, top[:, None], basis)[:, 0] / (top * top)[:, None, None])
     resolved &= np.all(np.abs(mu - 1.0) < 1.0, axis=1)
     n = m - (turn - np.angle(mu).sum(axis=1)) / np.pi
-    counts = np.round(n).astype(int)
+    counts = np.round(np.where(np.isfinite(n), n, 0.0)).astype(int)  # a singular T on the line gives NaN
     resolved &= np.abs(n - counts) < 0.1
     return counts, resolved

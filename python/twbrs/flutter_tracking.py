@@ -577,13 +577,16 @@ def _first_crossing(tr: Tracker, points: list[Point], off: float, tolerance: flo
 
 
 def _refine(tr: Tracker, a: Point, b: Point, k: int, off: float, tolerance: float) -> tuple[float, complex]:
-    """Newton on Re λ_k(M) = off in [a, b] (bisection where Newton leaves the bracket), then two Newton steps on
+    """Newton on Re λ_k(M) = off in [a, b] (bisection where Newton leaves the bracket) until its step, or the next
+    step it predicts from λ_k and dλ_k/dM at the last point, is below 1e-3 ``tolerance``; then two Newton steps on
     the coefficient source itself for a source interpolated in M (``MachFamily.interpolated``)."""
     lo, hi = a, b
     cur = a if abs(a.lam.real[k] - off) < abs(b.lam.real[k] - off) else b
     for _ in range(60):
         f, fp = cur.lam.real[k] - off, cur.d.real[k]
         M = cur.mach - f / fp if fp != 0.0 else 0.5 * (lo.mach + hi.mach)
+        if lo.mach <= M <= hi.mach and abs(M - cur.mach) < 1e-3 * tolerance:
+            break  # the next Newton correction is below the tolerance: cur is the crossing to within it
         if not lo.mach < M < hi.mach:
             M = 0.5 * (lo.mach + hi.mach)
         new = tr.advance(cur, M)[-1]

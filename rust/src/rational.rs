@@ -42,9 +42,12 @@ pub struct Rational<'a> {
 
 /// The width of a coefficient row: the basis' row count, or m² without one.
 fn row_width(basis: Option<&[f64]>, m: usize) -> Result<usize, CoreError> {
+    if m == 0 {
+        return Err(CoreError::invalid("m (structural modes)", 0, ">= 1"));
+    }
     match basis {
         None => Ok(m * m),
-        Some(q) if m > 0 && !q.is_empty() && q.len().is_multiple_of(m * m) => Ok(q.len() / (m * m)),
+        Some(q) if !q.is_empty() && q.len().is_multiple_of(m * m) => Ok(q.len() / (m * m)),
         Some(q) => Err(CoreError::shape(
             "basis",
             format!("(w, {})", m * m),
@@ -85,11 +88,6 @@ impl<'a> Rational<'a> {
             ));
         }
         Ok(Rational { c, rate, basis, m })
-    }
-
-    /// Number of structural modes m.
-    pub fn m(&self) -> usize {
-        self.m
     }
 
     /// Σ_j coef_s[j] C_j for each coefficient set s as an m × m matrix, in one pass over the rows of `c` (real
@@ -153,8 +151,9 @@ impl<'a> Rational<'a> {
         (add_diagonal(t, lam * lam), add_diagonal(dt, lam * 2.0))
     }
 
-    /// ∂T/∂M at fixed λ from the Mach derivatives of the coefficients (`dc`, same layout as C) and rates.
-    pub fn t_mach(&self, lam: C64, dc: &[f64], drate: &[f64]) -> DMatrix<C64> {
+    /// ∂T/∂M at fixed λ from the Mach derivatives of the coefficients (`dc`, same layout as C) and rates (sizes
+    /// checked by the caller).
+    fn t_mach(&self, lam: C64, dc: &[f64], drate: &[f64]) -> DMatrix<C64> {
         let (inv, coef) = self.t_row(lam);
         let zero = C64::new(0.0, 0.0);
         let mut rcoef = vec![zero, zero];
@@ -211,17 +210,34 @@ impl<'a> Rational<'a> {
     /// below 1e-4 `tol`); quadratic convergence then makes λ far more accurate than `tol`. A singular Newton matrix
     /// stops the iteration unconverged. With `mach` = (C_M, r') also dλ/dM, from [T, T_λ x; uᵀ, 0] [x'; λ'] =
     /// [−T_M x; 0] (docs/flutter.md §3.2) with T_M at the solution and the bordered matrix of the last iteration
-    /// (one correction of at most `tol` from it: the relative error of dλ/dM is of the order of tol/|λ|).
+    /// (one correction of at most `tol` from it: the relative error of dλ/dM is of the order of tol/|λ|); none for a
+    /// branch that did not converge.
     pub fn newton(
         &self,
         lam0: C64,
         x0: &[C64],
         tol: f64,
         max_iter: usize,
-        mach: Option<(&[f64], &[f64])>,
-    ) -> Branch {
+        mach: Option<MachDerivatives<'_>>,
+    ) -> Result<Branch, CoreError> {
         let m = self.m;
-        let mut x = DVector::from_column_slice(&x0[..m]);
+        if x0.len() != m {
+            return Err(CoreError::shape(
+                "x",
+                format!("({m},)"),
+                format!("{} values", x0.len()),
+            ));
+        }
+        if let Some((dc, drate)) = mach {
+            if dc.len() != self.c.len() || drate.len() != self.rate.len() {
+                return Err(CoreError::shape(
+                    "dC, drate",
+                    format!("{} and {} values", self.c.len(), self.rate.len()),
+                    format!("{} and {}", dc.len(), drate.len()),
+                ));
+            }
+        }
+        let mut x = DVector::from_column_slice(x0);
         let norm = x.norm();
         if norm > 0.0 {
             x /= C64::new(norm, 0.0);
@@ -251,7 +267,7 @@ impl<'a> Rational<'a> {
                 break;
             }
         }
-        let mach_derivative = mach.and_then(|(dc, drate)| {
+        let mach_derivative = mach.filter(|_| converged).and_then(|(dc, drate)| {
             let mut rhs = DVector::zeros(m + 1);
             rhs.rows_mut(0, m)
                 .copy_from(&(-(self.t_mach(lam, dc, drate) * &x)));
@@ -261,20 +277,20 @@ impl<'a> Rational<'a> {
         if norm > 0.0 {
             x /= C64::new(norm, 0.0);
         }
-        Branch {
+        Ok(Branch {
             lam,
             x: x.iter().copied().collect(),
             converged,
             mach_derivative,
-        }
+        })
     }
 }
 
 /// The Mach derivatives (dC/dM, dr/dM) of a problem's coefficients and rates, in their layouts.
 pub type MachDerivatives<'a> = (&'a [f64], &'a [f64]);
 
-/// Stacked problems of B Mach numbers: C (B × (2 + 2L) × m²), rates (B × L), and optionally their Mach
-/// derivatives of the same shapes.
+/// Stacked problems of B Mach numbers: C (B × (2 + 2L) × w, w the row count of the shared basis or m² without
+/// one), rates (B × L), and optionally their Mach derivatives of the same shapes.
 #[derive(Debug, Clone, Copy)]
 pub struct Batch<'a> {
     c: &'a [f64],
@@ -378,6 +394,9 @@ impl<'a> Batch<'a> {
             return Err(CoreError::invalid("max_iter", 0, ">= 1"));
         }
         let b = self.len();
+        if b == 0 && lam.is_empty() && x.is_empty() {
+            return Ok(Vec::new());
+        }
         if b == 0 || !lam.len().is_multiple_of(b) || x.len() != lam.len() * self.m {
             return Err(CoreError::shape(
                 "lam, x",
@@ -386,23 +405,26 @@ impl<'a> Batch<'a> {
             ));
         }
         let k = lam.len() / b;
-        Ok((0..lam.len())
+        (0..lam.len())
             .map(|i| {
                 let (p, d) = self.entry(i / k);
                 p.newton(lam[i], &x[i * self.m..(i + 1) * self.m], tol, max_iter, d)
             })
-            .collect())
+            .collect()
     }
 
     /// arg det T(λ) (rad, NaN where T is singular) at P values of λ for each of Q entries: `entry` (Q) the Mach
     /// number of each row of `lam` (Q·P, row-major).
     pub fn det_phases(&self, entry: &[usize], lam: &[C64]) -> Result<Vec<f64>, CoreError> {
         if let Some(&e) = entry.iter().find(|&&e| e >= self.len()) {
-            return Err(CoreError::invalid(
-                "entry",
-                e,
-                format!("0 … {}", self.len().saturating_sub(1)),
-            ));
+            let valid = match self.len() {
+                0 => "none (the batch is empty)".to_string(),
+                b => format!("0 … {}", b - 1),
+            };
+            return Err(CoreError::invalid("entry", e, valid));
+        }
+        if entry.is_empty() && lam.is_empty() {
+            return Ok(Vec::new());
         }
         if entry.is_empty() || !lam.len().is_multiple_of(entry.len()) {
             return Err(CoreError::shape(
@@ -489,7 +511,7 @@ mod tests {
             let k = svd.singular_values.imin();
             let v_t = svd.v_t.unwrap();
             let x0: Vec<C64> = (0..2).map(|i| v_t[(k, i)].conj()).collect();
-            let b = p.newton(start, &x0, 1e-10, 20, None);
+            let b = p.newton(start, &x0, 1e-10, 20, None).unwrap();
             assert!(b.converged);
             assert!((b.lam - target).norm() < 1e-9, "{} vs {}", b.lam, target);
             let res = p.t(b.lam) * DVector::from_column_slice(&b.x);
@@ -513,17 +535,25 @@ mod tests {
         let start = C64::new(-0.05, 2.0);
         let x0 = [C64::new(1.0, 0.0), C64::new(0.0, 0.0)];
         let p = Rational::new(&c, &rate, None, 2).unwrap();
-        let b = p.newton(start, &x0, 1e-12, 30, Some((&dc, &drate)));
+        let b = p
+            .newton(start, &x0, 1e-12, 30, Some((&dc, &drate)))
+            .unwrap();
+        assert!(p.newton(start, &x0[..1], 1e-12, 30, None).is_err());
+        assert!(p
+            .newton(start, &x0, 1e-12, 30, Some((&dc[1..], &drate)))
+            .is_err());
         let h = 1e-6;
         let (cp, rp) = at(h);
         let (cm, rm) = at(-h);
         let lp = Rational::new(&cp, &rp, None, 2)
             .unwrap()
             .newton(b.lam, &b.x, 1e-13, 30, None)
+            .unwrap()
             .lam;
         let lm = Rational::new(&cm, &rm, None, 2)
             .unwrap()
             .newton(b.lam, &b.x, 1e-13, 30, None)
+            .unwrap()
             .lam;
         let fd = (lp - lm) / (2.0 * h);
         let d = b.mach_derivative.unwrap();
@@ -556,15 +586,19 @@ mod tests {
             C64::new(0.1, 0.0),
         ];
         let out = batch.newton(&lam, &x, 1e-10, 20).unwrap();
-        let own =
-            Rational::new(&c2, &[0.9], None, 2)
-                .unwrap()
-                .newton(lam[1], &x[2..], 1e-10, 20, None);
+        let own = Rational::new(&c2, &[0.9], None, 2)
+            .unwrap()
+            .newton(lam[1], &x[2..], 1e-10, 20, None)
+            .unwrap();
         assert_eq!(out[1], own);
         let ph = batch.det_phases(&[1], &[C64::new(0.3, 1.0)]).unwrap();
         assert_eq!(ph[0], own_phase(&c2, 0.9, C64::new(0.3, 1.0)));
         assert!(batch.det_phases(&[2], &[C64::new(0.3, 1.0)]).is_err());
         assert!(batch.newton(&lam, &x, 0.0, 20).is_err());
+        let empty = Batch::new(&[], &[], 1, 2, None, None).unwrap();
+        assert_eq!(empty.newton(&[], &[], 1e-10, 20).unwrap(), vec![]);
+        assert_eq!(empty.det_phases(&[], &[]).unwrap(), Vec::<f64>::new());
+        assert!(empty.det_phases(&[0], &[lam[0]]).is_err());
         assert!(batch.newton(&lam, &x, 1e-10, 0).is_err());
     }
 
@@ -594,6 +628,7 @@ mod tests {
         assert!((t - ts).norm() < 1e-13 && (dt - dts).norm() < 1e-13);
         assert!((full.det_phase(lam).unwrap() - small.det_phase(lam).unwrap()).abs() < 1e-13);
         assert!(Rational::new(&w, &[0.7], Some(&q[..7]), 2).is_err());
+        assert!(Rational::new(&[], &[0.7], None, 0).is_err());
     }
 
     #[test]

@@ -75,7 +75,7 @@ fn rational_newton<'py>(
     lam: Cplx<'py>,
     x: Cplx<'py>,
     tol: f64,
-    max_iter: usize,
+    max_iter: i64,
     dc: Option<Real<'py>>,
     drate: Option<Real<'py>>,
     basis: Option<Real<'py>>,
@@ -86,6 +86,10 @@ fn rational_newton<'py>(
     Option<Bound<'py, PyArrayDyn<Complex64>>>,
 )> {
     let (b, l, m) = batch_shape(&c, &rate, basis.as_ref())?;
+    let max_iter = usize::try_from(max_iter)
+        .ok()
+        .filter(|&n| n >= 1)
+        .ok_or_else(|| CoreError::invalid("max_iter", max_iter, ">= 1"))?;
     let k = match (lam.shape(), x.shape()) {
         ([lb, k], [xb, xk, xm]) if *lb == b && *xb == b && xk == k && *xm == m => *k,
         (ls, xs) => {
