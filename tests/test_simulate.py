@@ -58,6 +58,19 @@ def test_outputs_decimation_and_resume_bitwise(supercritical):
     assert np.array_equal(whole.dataset.tip_v0.values[200:], second.dataset.tip_v0.values)
 
 
+def test_a_resumed_run_counts_the_steps_of_its_continuation(supercritical, tmp_path):
+    # stats of a resumed RK4 run are those of the continuation (2000 steps of 1e-4 s from 0.2 to 0.4 s), as for DOP853
+    from twbrs.simulate import resume
+
+    first = simulate(supercritical, 0.2, 1e-4, every=10)
+    path = tmp_path / "first.nc"
+    first.save(path)
+    again = resume(path, 0.4)
+    assert again.stats["accepted"] == 2000 and again.stats["rejected"] == 0
+    assert again.stats["evaluations"] >= 4 * 2000
+    assert again.dataset.sizes["time"] == 401
+
+
 def test_divergence_stops_with_its_time_and_keeps_samples(supercritical):
     res = simulate(supercritical, 50.0, 1e-4, bound=1e-4)
     assert res.diverged and res.status == "diverged"

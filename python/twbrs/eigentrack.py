@@ -103,9 +103,9 @@ class RationalProblem:
         return RationalProblem(self.C @ self.basis, self.rate, self.m, dC, self.drate)
 
     def with_derivative(self, other: RationalProblem) -> RationalProblem:
-        """This problem's coefficients with the Mach derivatives of ``other`` (in one basis)."""
-        a, b = (self, other) if _same_basis(self.basis, other.basis) else (self.full(), other.full())
-        return RationalProblem(a.C, a.rate, a.m, b.dC, b.drate, a.basis)
+        """This problem's coefficients with the Mach derivatives of ``other``, both as full rows."""
+        a, b = self.full(), other.full()
+        return RationalProblem(a.C, a.rate, a.m, b.dC, b.drate)
 
     def _coef(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = 1.0 / (lam[:, None] + self.rate[None, :])
@@ -145,10 +145,6 @@ class RationalProblem:
         )
         assert d is not None
         return lam[0], x[0], ok[0], d[0]
-
-
-def _same_basis(a: np.ndarray | None, b: np.ndarray | None) -> bool:
-    return a is b or (a is not None and b is not None and a.shape == b.shape and bool(np.array_equal(a, b)))
 
 
 def batch_newton(

@@ -17,7 +17,7 @@ from ..errors import IntegrationFailed, SimulationInterrupted
 from ..system import System
 from .checks import _bound, _check_size, _event_list, _events, _outputs, _Plan, _x0, check_tolerances
 from .cost import CHUNK_SECONDS, LONG_RUN, PROBE_SECONDS, PROBE_STEPS_ADAPTIVE, _duration_text
-from .result import SimulationResult, _dataset, _join
+from .result import SimulationResult, _continued, _dataset
 from .stability import default_time_step
 
 
@@ -250,23 +250,7 @@ def _resume_dop853(run: SimulationResult, t_end: float, progress: bool | str) ->
         interrupted = None
     except (SimulationInterrupted, IntegrationFailed) as exc:
         more, interrupted = exc.result, exc
-    joined = _join(run.dataset, more.dataset)
-    result = SimulationResult(
-        joined,
-        more.final_state,
-        more.final_time,
-        more.status,
-        more.stop_time,
-        more.message,
-        more.steps,
-        resume_state=more.resume_state,
-        resume_step=0,
-        t0=more.t0,
-        settings=more.settings,
-        system=system,
-        resume_point=more.resume_point,
-        stats=more.stats,
-    )
+    result = _continued(run, more)
     if isinstance(interrupted, SimulationInterrupted):
         raise SimulationInterrupted(result) from None
     if isinstance(interrupted, IntegrationFailed):

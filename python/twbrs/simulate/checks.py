@@ -216,3 +216,12 @@ def check_tolerances(rtol: Any, atol: Any, x0: np.ndarray, system: System) -> tu
         if not (math.isfinite(atol) and atol > 0.0):
             raise TwbrsInputError(f"atol = {fmt(atol)} is out of range; valid range: > 0 and finite (state units)")
     return rtol, float(atol)
+
+
+def no_every_for_dop853(every: Any) -> None:
+    """Refuse ``every`` other than 1 with method="dop853" (it counts RK4 steps; DOP853 outputs on a regular grid)."""
+    if not (isinstance(every, int) and not isinstance(every, bool) and every == 1):
+        raise TwbrsInputError(
+            f"every = {fmt(every)} counts RK4 steps; method='dop853' keeps outputs on a regular grid: give "
+            "output_interval (s) instead"
+        )

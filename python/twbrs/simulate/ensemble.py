@@ -15,7 +15,19 @@ from .. import _core
 from .._checks import TwbrsInputError, choice, fmt, integer
 from ..system import System
 from .adaptive import _adaptive_settings
-from .checks import DEFAULT_OUTPUTS, METHODS, _bound, _check_size, _event_list, _events, _outputs, _Plan, _plan, _x0
+from .checks import (
+    DEFAULT_OUTPUTS,
+    METHODS,
+    _bound,
+    _check_size,
+    _event_list,
+    _events,
+    _outputs,
+    _Plan,
+    _plan,
+    _x0,
+    no_every_for_dop853,
+)
 from .cost import CHUNK_STEPS
 from .result import SimulationResult, _dataset
 from .run import _rk4_stats
@@ -56,11 +68,7 @@ def simulate_ensemble(
         raise TwbrsInputError("simulate_ensemble: systems is empty")
     method = choice("method", method, METHODS)
     if method == "dop853":
-        if not (isinstance(every, int) and not isinstance(every, bool) and every == 1):
-            raise TwbrsInputError(
-                f"every = {fmt(every)} counts RK4 steps; method='dop853' keeps outputs on a regular grid: give "
-                "output_interval (s) instead"
-            )
+        no_every_for_dop853(every)
         return _ensemble_dop853(
             systems, t_end, dt, x0s, rtol, atol, output_interval, outputs, events, bound, nonlinear, threads, progress
         )
@@ -92,19 +100,9 @@ def simulate_ensemble(
     if bound is None:
         bound = max(divergence_bound(s, x) for s, x in zip(systems, starts))
     bound = _bound(systems[0], bound, starts[0])
-    _check_size(
-        systems[0],
-        _Plan(0.0, dt, 0, n_steps, 0.0),
-        every,
-        len(systems[0].output_plan(outputs).linear) * len(systems),  # what the core samples
-        len(_event_list(events)) * len(systems),
-        False,
+    rows, event_names, event_rows, event_dirs = _member_rows(
+        systems, outputs, events, _Plan(0.0, dt, 0, n_steps, 0.0), every
     )
-    # each member's own output rows and event rows (its own modes)
-    rows = [np.ascontiguousarray(s.output_plan(outputs).matrix) for s in systems]
-    member_events = [_events(s, events) for s in systems]
-    event_names, event_dirs = member_events[0][0], member_events[0][2]
-    event_rows = None if member_events[0][1] is None else [np.ascontiguousarray(e[1]) for e in member_events]
     chunk = n_steps if not progress else max(every, (CHUNK_STEPS // every) * every)
     pieces: list[list[dict[str, Any]]] = [[] for _ in systems]
     active = list(range(len(systems)))
@@ -229,18 +227,13 @@ def _ensemble_dop853(
     ]
     t_end = float(t_end)
     first = member_settings[0]
-    _check_size(
-        systems[0],
+    rows, event_names, event_rows, event_dirs = _member_rows(
+        systems,
+        outputs,
+        events,
         _Plan(0.0, first["output_interval"], 0, int(t_end / first["output_interval"]), 0.0, t_end),
         1,
-        len(systems[0].output_plan(outputs).linear) * len(systems),  # what the core samples
-        len(_event_list(events)) * len(systems),
-        False,
     )
-    rows = [np.ascontiguousarray(s.output_plan(outputs).matrix) for s in systems]
-    member_events = [_events(s, events) for s in systems]
-    event_names, event_dirs = member_events[0][0], member_events[0][2]
-    event_rows = None if member_events[0][1] is None else [np.ascontiguousarray(e[1]) for e in member_events]
     points: list[dict[str, Any]] = [
         {"t": 0.0, "h": math.nan, "grid_next": 0, "events_after": -math.inf} for _ in systems
     ]
@@ -325,3 +318,22 @@ def _ensemble_dop853(
             )
         )
     return results
+
+
+def _member_rows(
+    systems: Sequence[System], outputs: Any, events: Any, plan: _Plan, every: int
+) -> tuple[list[np.ndarray], list[str], list[np.ndarray] | None, list[int]]:
+    """Each member's output rows and event rows (its own modes), after the memory check of the whole ensemble
+    (what the core samples, for every member): (rows, event names, event rows or None, event directions)."""
+    _check_size(
+        systems[0],
+        plan,
+        every,
+        len(systems[0].output_plan(outputs).linear) * len(systems),
+        len(_event_list(events)) * len(systems),
+        False,
+    )
+    rows = [np.ascontiguousarray(s.output_plan(outputs).matrix) for s in systems]
+    member_events = [_events(s, events) for s in systems]
+    event_rows = None if member_events[0][1] is None else [np.ascontiguousarray(e[1]) for e in member_events]
+    return rows, member_events[0][0], event_rows, member_events[0][2]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -195,6 +195,12 @@ def _dataset(
         if key in settings:
             attrs[key] = math.inf if settings[key] is None else float(settings[key])
     return xr.Dataset(data, coords={"time": ("time", t, {"units": "s"})}, attrs=attrs)
+
+
+def _continued(run: SimulationResult, more: SimulationResult) -> SimulationResult:
+    """``more``, the continuation of ``run`` (its state, status, resume point and statistics, which count the
+    continuation only), with the two histories joined."""
+    return replace(more, dataset=_join(run.dataset, more.dataset))
 
 
 def _join(old: xr.Dataset, new: xr.Dataset) -> xr.Dataset:

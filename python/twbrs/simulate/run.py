@@ -15,7 +15,18 @@ from .._checks import TwbrsInputError, choice, fmt, integer
 from ..errors import SimulationInterrupted
 from ..system import System
 from .adaptive import _simulate_dop853
-from .checks import DEFAULT_OUTPUTS, METHODS, _bound, _check_size, _event_list, _events, _outputs, _plan, _x0
+from .checks import (
+    DEFAULT_OUTPUTS,
+    METHODS,
+    _bound,
+    _check_size,
+    _event_list,
+    _events,
+    _outputs,
+    _plan,
+    _x0,
+    no_every_for_dop853,
+)
 from .cost import CHUNK_SECONDS, LONG_RUN, PROBE_SECONDS, PROBE_STEPS, _bar, _duration_text
 from .result import SimulationResult, _dataset
 from .stability import check_time_step, default_time_step
@@ -87,11 +98,7 @@ def simulate(
         raise TwbrsInputError(f"system = {system!r} is not a System; build one with twbrs.System.from_case(case, mach)")
     method = choice("method", method, METHODS)
     if method == "dop853":
-        if not (isinstance(every, int) and not isinstance(every, bool) and every == 1):
-            raise TwbrsInputError(
-                f"every = {fmt(every)} counts RK4 steps; method='dop853' keeps outputs on a regular grid: give "
-                "output_interval (s) instead"
-            )
+        no_every_for_dop853(every)
         if not (isinstance(start_step, int) and start_step == 0):
             raise TwbrsInputError(
                 f"start_step = {fmt(start_step)} counts RK4 steps; method='dop853' continues a run with resume()"

@@ -11,7 +11,7 @@ from .._checks import TwbrsInputError, finite, fmt
 from ..errors import SimulationInterrupted
 from ..system import System
 from .adaptive import _resume_dop853
-from .result import SimulationResult, _join
+from .result import SimulationResult, _continued
 from .run import simulate
 
 
@@ -115,21 +115,7 @@ def resume(run: SimulationResult | str | Path, t_end: float, *, progress: bool |
         interrupted = None
     except SimulationInterrupted as exc:
         more, interrupted = exc.result, exc
-    joined = _join(run.dataset, more.dataset)
-    result = SimulationResult(
-        joined,
-        more.final_state,
-        more.final_time,
-        more.status,
-        more.stop_time,
-        more.message,
-        more.steps,
-        resume_state=more.resume_state,
-        resume_step=more.resume_step,
-        t0=more.t0,
-        settings=more.settings,
-        system=run.system,
-    )
+    result = _continued(run, more)
     if interrupted is not None:
         raise SimulationInterrupted(result) from None
     return result
